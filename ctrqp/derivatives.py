@@ -1,0 +1,215 @@
+"""Derivative propagation: Jacobian, compliance and their q-derivatives (paper Section III).
+
+Two integrations of the jet core after the shape is solved:
+
+1. first order along every input ``x = [q, w, y_u(0)]`` (eqs. IVP_dg, IVP_db, EV): gives
+   ``E`` and ``B`` at the tip, the elimination ``d y_u(0) / d(q, w) = -B_u^-1 [B_q B_w]``
+   (eq. IVP_boundary_constr; ``B_u`` is square and invertible at a regular solution, so the
+   pseudo-inverse of eq. Jacob_derive is the inverse) and ``J``, ``C`` (eq. Jacob_derive);
+2. with ``hessians``, second order along the *total* directions ``d_k = [e_k, dy_u/dx_k]``
+   for the pairs (q_a, q_b) and (q_a, w_m) (eq. DU restricted to the pairs the Hessians
+   need). Eliminating ``d^2 y_u / dx_a dx_b = -B_u^-1 b_xx[d_a, d_b]`` gives the total
+   second derivatives of the state, equivalent to eqs. grad_J_C and hessian_intermedia but
+   with 57 instead of 153 second-order directions for three tubes.
+
+Twists follow the paper: ``J = [((d_q1 g) g^-1)^vee ...]`` with ``xi = [v, omega]``; the tip
+position Jacobian ``Jp = dp/dq`` is reported separately (``p-dot = v + omega x p``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ctrqp.errors import ConfigurationError
+from ctrqp.mechanics import core
+from ctrqp.mechanics.shape import Shape
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Differential kinematics at a solved shape.
+
+    Tip quantities: ``J`` (6 x 2n spatial Jacobian), ``C`` (6 x 6 compliance, columns for
+    ``[F, L]``), ``Jp`` (3 x 2n, ``dp/dq``), ``Cp`` (3 x 6, ``dp/dw``). With ``hessians``:
+    ``dJ`` (6 x 2n x 2n, ``dJ[:, :, k] = dJ/dq_k``), ``dC`` (6 x 6 x 2n), ``dJp`` (3 x 2n x 2n),
+    ``dCp`` (3 x 6 x 2n); otherwise ``None``.
+
+    Body points at arc lengths ``points`` (m,): ``point_positions`` (m x 3),
+    ``point_rotations`` (m x 3 x 3), ``point_J`` (m x 6 x 2n), ``point_Jp`` (m x 3 x 2n) and
+    with hessians ``point_dJ`` (m x 6 x 2n x 2n), ``point_dJp`` (m x 3 x 2n x 2n).
+    """
+
+    shape: Shape
+    J: np.ndarray
+    C: np.ndarray
+    Jp: np.ndarray
+    Cp: np.ndarray
+    dJ: np.ndarray | None
+    dC: np.ndarray | None
+    dJp: np.ndarray | None
+    dCp: np.ndarray | None
+    points: np.ndarray
+    point_positions: np.ndarray
+    point_rotations: np.ndarray
+    point_J: np.ndarray
+    point_Jp: np.ndarray
+    point_dJ: np.ndarray | None
+    point_dJp: np.ndarray | None
+    rhs_evaluations: int
+
+    @property
+    def q(self) -> np.ndarray:
+        """Joint vector of the shape."""
+        return self.shape.q
+
+    @property
+    def robot(self):
+        """The robot."""
+        return self.shape.robot
+
+    @property
+    def hessians(self) -> bool:
+        """Whether the q-derivatives were computed."""
+        return self.dJ is not None
+
+
+def check_points(shape: Shape, points: Sequence[float] | None) -> np.ndarray:
+    """Arc lengths of body points as an array within ``[0, s_e,1]``."""
+    if points is None:
+        return np.zeros(0)
+    arr = np.atleast_1d(np.asarray(points, dtype=np.float64))
+    if arr.ndim != 1:
+        raise ConfigurationError(f"points must be a 1-D list of arc lengths, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigurationError(f"points must be finite, got {arr}")
+    if np.any(arr < 0.0) or np.any(arr > shape.length):
+        raise ConfigurationError(
+            f"body points must lie on the backbone [0, {shape.length:.6g}] m, got {arr}")
+    return arr
+
+
+def _vee(A: np.ndarray) -> np.ndarray:
+    """``(A)^vee`` of the skew part of 3 x 3 matrices on the last two axes."""
+    return 0.5 * np.stack([A[..., 2, 1] - A[..., 1, 2], A[..., 0, 2] - A[..., 2, 0],
+                           A[..., 1, 0] - A[..., 0, 1]], axis=-1)
+
+
+def _split(Y: np.ndarray):
+    """Rotation and position parts of state jets ``Y`` (..., NS, K) as (..., K, 3, 3), (..., K, 3)."""
+    R = np.moveaxis(Y[..., 0:9, :], -1, -2).reshape(*Y.shape[:-2], Y.shape[-1], 3, 3)
+    p = np.moveaxis(Y[..., 9:12, :], -1, -2)
+    return R, p
+
+
+def first_order_twists(Y0: np.ndarray, Yd: np.ndarray):
+    """Spatial twists ``[v, omega]`` (6 x K) and position derivatives (3 x K) of the first
+    derivatives ``Yd`` (NS x K) of a state ``Y0`` (NS,)."""
+    R = Y0[0:9].reshape(3, 3)
+    p = Y0[9:12]
+    Rd, pd = _split(Yd)
+    omega = _vee(Rd @ R.T)  # (K, 3)
+    v = pd - np.cross(omega, p)
+    return np.vstack([v.T, omega.T]), pd.T
+
+
+def _pair_table(nq: int, m: int):
+    """Direction pairs (a, b), a < nq, a <= b < m, and the index of each (a, b) / (b, a)."""
+    pa, pb = [], []
+    index = -np.ones((m, m), dtype=np.int64)
+    for a in range(nq):
+        for b in range(a, m):
+            index[a, b] = index[b, a] = len(pa)
+            pa.append(a)
+            pb.append(b)
+    return np.array(pa, np.int64), np.array(pb, np.int64), index
+
+
+def second_order_twists(Y0, Y1, Y2, index, nq, m):
+    """q-derivatives of the twist columns: ``dT[:, k, a] = d xi_k / d q_a`` (6 x m x nq) and of
+    the position columns (3 x m x nq), from the state ``Y0`` (NS,), its total first derivatives
+    ``Y1`` (NS x m) and total second derivatives ``Y2`` (NS x P) indexed by ``index``."""
+    R = Y0[0:9].reshape(3, 3)
+    p = Y0[9:12]
+    Rd, pd = _split(Y1)  # (m,3,3), (m,3)
+    Rdd, pdd = _split(Y2)  # (P,3,3), (P,3)
+    k_idx, a_idx = np.meshgrid(np.arange(m), np.arange(nq), indexing="ij")
+    pair = index[k_idx, a_idx]  # (m, nq)
+    R_ka = Rdd[pair]  # (m, nq, 3, 3)
+    p_ka = pdd[pair]
+    omega = _vee(Rd @ R.T)  # (m, 3)
+    d_omega = _vee(R_ka @ R.T + Rd[:, None] @ np.swapaxes(Rd[:nq], -1, -2)[None, :])
+    d_v = (p_ka - np.cross(d_omega, p) - np.cross(omega[:, None, :], pd[None, :nq, :]))
+    dT = np.concatenate([d_v, d_omega], axis=-1)  # (m, nq, 6)
+    return np.transpose(dT, (2, 0, 1)), np.transpose(p_ka, (2, 0, 1))
+
+
+def kinematics(robot, q, wrench=None, *, hessians: bool = False,
+               points: Sequence[float] | None = None, guess=None) -> Kinematics:
+    """Solve the shape and propagate derivatives; see :class:`Kinematics` and the module notes.
+
+    ``guess`` warm-starts the shape solve (a previous :class:`Shape` or ``y_u0``).
+    """
+    shape = robot.solve(q, wrench, guess=guess)
+    return kinematics_at(shape, hessians=hessians, points=points)
+
+
+def kinematics_at(shape: Shape, *, hessians: bool = False,
+                  points: Sequence[float] | None = None) -> Kinematics:
+    """Derivative propagation at an already solved ``shape``."""
+    robot = shape.robot
+    n, nq = robot.n, robot.dof
+    nu = n + 2
+    nx = nq + 6 + nu
+    m = nq + 6
+    tp, steps = robot._params, robot.steps
+    pts = check_points(shape, points)
+    q, w, yu = shape.q, shape.wrench, shape.y_u0
+    empty = np.zeros(0, np.int64)
+
+    # pass 1: first order along every input (E, V and B)
+    Y, b, Yp, _, evals = core.evaluate(tp, q, w, yu, np.eye(nx), np.zeros((nx, 0)), empty,
+                                       empty, pts, steps)
+    Bu = b[:, 1 + m:]
+    Z = -np.linalg.solve(Bu, b[:, 1:1 + m])  # d y_u(0) / d(q, w)
+
+    def total(Yj):
+        return Yj[:, 1:1 + m] + Yj[:, 1 + m:] @ Z
+
+    T, Pd = first_order_twists(Y[:, 0], total(Y))
+    J, C, Jp, Cp = T[:, :nq], T[:, nq:], Pd[:, :nq], Pd[:, nq:]
+    point_J = np.zeros((len(pts), 6, nq))
+    point_Jp = np.zeros((len(pts), 3, nq))
+    for j in range(len(pts)):
+        Tj, Pj = first_order_twists(Yp[j, :, 0], total(Yp[j]))
+        point_J[j], point_Jp[j] = Tj[:, :nq], Pj[:, :nq]
+    point_R = Yp[:, 0:9, 0].reshape(-1, 3, 3)
+    point_p = Yp[:, 9:12, 0].copy()
+
+    dJ = dC = dJp = dCp = point_dJ = point_dJp = None
+    if hessians:
+        # pass 2: second order along the total directions d_k = [e_k; Z_k]
+        S1 = np.vstack([np.eye(m), Z])
+        pa, pb, index = _pair_table(nq, m)
+        Y2, b2, Yp2, _, evals2 = core.evaluate(tp, q, w, yu, S1, np.zeros((nx, len(pa))), pa,
+                                               pb, pts, steps)
+        evals += evals2
+        Vu = Y[:, 1 + m:]
+        Zab = -np.linalg.solve(Bu, b2[:, 1 + m:])  # d^2 y_u(0) / dx_a dx_b
+        dT, dP = second_order_twists(Y2[:, 0], Y2[:, 1:1 + m], Y2[:, 1 + m:] + Vu @ Zab,
+                                     index, nq, m)
+        dJ, dC, dJp, dCp = dT[:, :nq], dT[:, nq:], dP[:, :nq], dP[:, nq:]
+        point_dJ = np.zeros((len(pts), 6, nq, nq))
+        point_dJp = np.zeros((len(pts), 3, nq, nq))
+        for j in range(len(pts)):
+            Vj = Yp[j, :, 1 + m:]
+            dTj, dPj = second_order_twists(Yp2[j, :, 0], Yp2[j, :, 1:1 + m],
+                                           Yp2[j, :, 1 + m:] + Vj @ Zab, index, nq, m)
+            point_dJ[j], point_dJp[j] = dTj[:, :nq], dPj[:, :nq]
+
+    return Kinematics(shape=shape, J=J, C=C, Jp=Jp, Cp=Cp, dJ=dJ, dC=dC, dJp=dJp, dCp=dCp,
+                      points=pts, point_positions=point_p, point_rotations=point_R,
+                      point_J=point_J, point_Jp=point_Jp, point_dJ=point_dJ,
+                      point_dJp=point_dJp, rhs_evaluations=int(evals))

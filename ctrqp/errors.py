@@ -1,0 +1,73 @@
+"""Named exceptions of ctrqp.
+
+Every failure mode of the library raises one of these, with a message that says what is wrong
+(which tube, which joint, which task, which step) -- never a NaN or a silent ``None``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class CtrqpError(Exception):
+    """Base class of every ctrqp error."""
+
+
+class RobotDefinitionError(CtrqpError, ValueError):
+    """A tube or robot description is physically invalid (geometry, material, limits)."""
+
+
+class ConfigurationError(CtrqpError, ValueError):
+    """A joint vector, wrench or arc length is invalid for the robot it is used with."""
+
+
+class ConvergenceError(CtrqpError, RuntimeError):
+    """The shooting method did not solve the boundary value problem.
+
+    Attributes
+    ----------
+    residual:
+        The scaled boundary residual (1/m) of the best iterate found, or ``inf``.
+    q, wrench:
+        The inputs of the failed solve.
+    """
+
+    def __init__(self, message: str, *, residual: float = float("inf"), q=None, wrench=None):
+        super().__init__(message)
+        self.residual = float(residual)
+        self.q = None if q is None else np.array(q, dtype=float)
+        self.wrench = None if wrench is None else np.array(wrench, dtype=float)
+
+
+class TaskDefinitionError(CtrqpError, ValueError):
+    """A task was built with invalid parameters (gain, threshold, shape of a target, ...)."""
+
+
+class NoSolutionFound(CtrqpError, RuntimeError):
+    """A controller could not produce a joint velocity.
+
+    Raised for a singular weighted Jacobian without damping, an infeasible QP, or a QP backend
+    that failed. ``problem`` carries what the solver was given (a dict of arrays or a
+    ``qpsolvers.Problem``).
+    """
+
+    def __init__(self, message: str, *, problem=None):
+        super().__init__(message)
+        self.problem = problem
+
+
+class SolverNotAvailable(CtrqpError, ValueError):
+    """A QP backend name is unknown or the backend is not installed."""
+
+
+class ScenarioError(CtrqpError, ValueError):
+    """A scenario (task) file is malformed: names the file, the key and the reason."""
+
+
+class SimulationError(CtrqpError, RuntimeError):
+    """A closed-loop run stopped: says at which step and why; ``result`` holds what was recorded."""
+
+    def __init__(self, message: str, *, step: int, result=None):
+        super().__init__(message)
+        self.step = step
+        self.result = result

@@ -1,0 +1,499 @@
+"""Numba core of the Cosserat-rod model: segments, right-hand side, RK4, boundary residual.
+
+State ``y`` (all jets, see :mod:`ctrqp.mechanics.jets`), for ``n`` tubes::
+
+    [R (9, row-major), p (3), theta_2..theta_n, u_1z..u_nz, m_x^b, m_y^b]
+
+Inputs ``x = [q (2n), F (3), L (3), y_u(0) (n + 2)]`` (the paper's x, eq. boundary_definition).
+
+The arc length is cut at the breakpoints -- tube ends ``s_e,i = beta_i + l_i``, curvature
+transitions ``s_t,i = beta_i + l_s,i`` (where > 0) and requested body points -- and each segment
+``[s_a, s_b]`` is integrated on a normalised parameter ``sigma in [0, 1]`` with
+``dy/dsigma = (s_b - s_a) f(y)``. The segment length is a jet in ``beta``, so derivatives of
+the solution with respect to ``beta`` include the motion of the breakpoints, and the jump
+conditions of eq. transition hold by construction. The state itself is continuous across
+breakpoints (``h`` is the identity on the tubes that continue; an ended tube's ``theta_i`` and
+``u_iz`` freeze, which keeps ``u_iz(s_e,i)`` available at the tip for eq. boundary_definition).
+
+Ties between breakpoints (two at the same arc length) are ordered points first, then
+curvature transitions, then tube ends from the outermost tube in; a transition at or behind the
+base plane (``s_t,i <= 0``) is clipped to ``s = 0`` and does not depend on ``beta_i``. At such a
+tie the map q -> shape has a kink and the derivatives returned are the one-sided derivatives
+of the configuration in which that order holds (always finite).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ctrqp.mechanics.jets import jaxpy, jfma, jmul, jscale, jsincos, jsub, jzero
+
+IP = 9  # first index of p in the state
+ITH = 12  # first index of theta_2
+
+
+@njit(cache=True)
+def state_size(n):
+    """Number of state entries for ``n`` tubes."""
+    return 13 + 2 * n
+
+
+@njit(cache=True)
+def layout(tp, q, points):
+    """Breakpoints and integration segments of configuration ``q``.
+
+    ``tp`` rows: ``[E I, G J, kappa, l_s, l]`` per tube. Returns, per segment: the tube whose
+    ``beta`` moves its start / end (-1: none) and constant offsets, the present and curved
+    masks, and the index of the body point recorded at its end (-1: none).
+    """
+    n = tp.shape[0]
+    npts = points.shape[0]
+    nb_max = 2 * n + npts
+    val = np.empty(nb_max)
+    dep = np.empty(nb_max, np.int64)
+    off = np.empty(nb_max)
+    kind = np.empty(nb_max, np.int64)  # 0 point, 1 transition, 2 end
+    who = np.empty(nb_max, np.int64)  # tube or point index
+    clipped = np.zeros(n, np.bool_)
+    nb = 0
+    for j in range(npts):
+        val[nb] = points[j]
+        dep[nb] = -1
+        off[nb] = points[j]
+        kind[nb] = 0
+        who[nb] = j
+        nb += 1
+    for i in range(n):
+        beta = q[2 * i + 1]
+        st = beta + tp[i, 3]
+        if st > 0.0:
+            val[nb] = st
+            dep[nb] = i
+            off[nb] = tp[i, 3]
+            kind[nb] = 1
+            who[nb] = i
+            nb += 1
+        else:
+            clipped[i] = True
+        val[nb] = beta + tp[i, 4]
+        dep[nb] = i
+        off[nb] = tp[i, 4]
+        kind[nb] = 2
+        who[nb] = i
+        nb += 1
+    # insertion sort by (value, kind, end order: outer tubes first)
+    order = np.arange(nb)
+    for a in range(1, nb):
+        k = order[a]
+        b = a - 1
+        while b >= 0:
+            o = order[b]
+            later = False
+            if val[o] > val[k]:
+                later = True
+            elif val[o] == val[k]:
+                if kind[o] > kind[k]:
+                    later = True
+                elif kind[o] == kind[k] and kind[k] == 2 and who[o] < who[k]:
+                    later = True
+            if not later:
+                break
+            order[b + 1] = o
+            b -= 1
+        order[b + 1] = k
+    nseg = nb
+    s_dep = np.empty(nseg, np.int64)
+    s_off = np.empty(nseg)
+    e_dep = np.empty(nseg, np.int64)
+    e_off = np.empty(nseg)
+    present = np.zeros((nseg, n), np.bool_)
+    curved = np.zeros((nseg, n), np.bool_)
+    point_at = np.full(nseg, -1, np.int64)
+    nominal = np.empty(nseg)
+    ended = np.zeros(n, np.bool_)
+    bent = clipped.copy()
+    prev_dep = -1
+    prev_off = 0.0
+    prev_val = 0.0
+    for g in range(nseg):
+        k = order[g]
+        s_dep[g] = prev_dep
+        s_off[g] = prev_off
+        e_dep[g] = dep[k]
+        e_off[g] = off[k]
+        nominal[g] = val[k] - prev_val
+        for i in range(n):
+            present[g, i] = not ended[i]
+            curved[g, i] = bent[i] and not ended[i]
+        if kind[k] == 0:
+            point_at[g] = who[k]
+        elif kind[k] == 1:
+            bent[who[k]] = True
+        else:
+            ended[who[k]] = True
+        prev_dep = dep[k]
+        prev_off = off[k]
+        prev_val = val[k]
+    return s_dep, s_off, e_dep, e_off, present, curved, point_at, nominal
+
+
+@njit(cache=True)
+def rhs(T, y, d, g, tp, present, curved, M, P, pa, pb, wk):
+    """``T[d:d+NS] = L f(T[y:y+NS])`` on segment ``g`` (eqs. ode_kinematics,
+    kinematics_relations), in jets. Inputs ``X`` sit at rows 0.., the length jet at row NX,
+    scratch rows at ``wk``."""
+    n = tp.shape[0]
+    NC = T.shape[1]
+    lj = 3 * n + 8
+    iF = 2 * n
+    iuz = ITH + n - 1
+    im = iuz + n
+    ux = wk
+    uy = wk + 1
+    mz = wk + 2
+    t1 = wk + 3
+    uxL = wk + 4
+    uyL = wk + 5
+    uzL = wk + 6
+    rtf = wk + 7
+    # stiffness sums over the present tubes
+    K = 0.0
+    for i in range(n):
+        if present[g, i]:
+            K += tp[i, 0]
+    invK = 1.0 / K
+    # u_1xy = (m_xy + sum_i [c theta_i, s theta_i] E I_i kappa_i) / sum E I_i
+    jscale(T, ux, invK, y + im)
+    jscale(T, uy, invK, y + im + 1)
+    if curved[g, 0]:
+        T[ux, 0] += tp[0, 0] * tp[0, 2] * invK
+    for i in range(1, n):
+        if curved[g, i]:
+            s_i = wk + 8 + 2 * i
+            c_i = wk + 9 + 2 * i
+            jsincos(T, s_i, c_i, y + ITH + i - 1, M, P, pa, pb)
+            w = tp[i, 0] * tp[i, 2] * invK
+            jaxpy(T, ux, w, c_i)
+            jaxpy(T, uy, w, s_i)
+    # m_z^b = G sum J_i u_iz
+    jzero(T, mz)
+    for i in range(n):
+        if present[g, i]:
+            jaxpy(T, mz, tp[i, 1], y + iuz + i)
+    # u_iz' = -kappa_i E I_i / (G J_i) u_iy,  u_iy = [-s theta_i, c theta_i] u_1xy
+    for i in range(n):
+        row = d + iuz + i
+        if curved[g, i]:
+            if i == 0:
+                jmul(T, row, lj, uy, M, P, pa, pb)
+            else:
+                s_i = wk + 8 + 2 * i
+                c_i = wk + 9 + 2 * i
+                jmul(T, t1, c_i, uy, M, P, pa, pb)
+                jfma(T, t1, s_i, ux, -1.0, M, P, pa, pb)
+                jmul(T, row, lj, t1, M, P, pa, pb)
+            jscale(T, row, -tp[i, 2] * tp[i, 0] / tp[i, 1], row)
+        else:
+            jzero(T, row)
+    # theta_i' = u_iz - u_1z
+    for i in range(1, n):
+        row = d + ITH + i - 1
+        if present[g, i]:
+            jsub(T, t1, y + iuz + i, y + iuz)
+            jmul(T, row, lj, t1, M, P, pa, pb)
+        else:
+            jzero(T, row)
+    # R' = R (L u)^, p' = L R e3
+    jmul(T, uxL, lj, ux, M, P, pa, pb)
+    jmul(T, uyL, lj, uy, M, P, pa, pb)
+    jmul(T, uzL, lj, y + iuz, M, P, pa, pb)
+    for r in range(3):
+        R0 = y + 3 * r
+        d0 = d + 3 * r
+        jmul(T, d0, R0 + 1, uzL, M, P, pa, pb)
+        jfma(T, d0, R0 + 2, uyL, -1.0, M, P, pa, pb)
+        jmul(T, d0 + 1, R0 + 2, uxL, M, P, pa, pb)
+        jfma(T, d0 + 1, R0, uzL, -1.0, M, P, pa, pb)
+        jmul(T, d0 + 2, R0, uyL, M, P, pa, pb)
+        jfma(T, d0 + 2, R0 + 1, uxL, -1.0, M, P, pa, pb)
+        jmul(T, d + IP + r, lj, R0 + 2, M, P, pa, pb)
+    # m_xy' = (-u^ m - e3^ R^T F)_xy
+    #   m_x' = -u_y m_z + u_z m_y + (R^T F)_y,  m_y' = -u_z m_x + u_x m_z - (R^T F)_x
+    dmx = d + im
+    dmy = d + im + 1
+    jmul(T, dmx, uzL, y + im + 1, M, P, pa, pb)
+    jfma(T, dmx, uyL, mz, -1.0, M, P, pa, pb)
+    jmul(T, dmy, uxL, mz, M, P, pa, pb)
+    jfma(T, dmy, uzL, y + im, -1.0, M, P, pa, pb)
+    for col in range(2):
+        jzero(T, rtf)
+        for r in range(3):
+            jfma(T, rtf, y + 3 * r + col, iF + r, 1.0, M, P, pa, pb)
+        if col == 0:
+            jfma(T, dmy, lj, rtf, -1.0, M, P, pa, pb)
+        else:
+            jfma(T, dmx, lj, rtf, 1.0, M, P, pa, pb)
+
+
+@njit(cache=True)
+def initial_state(T, y, n, M, P, pa, pb, wk):
+    """Initial conditions (eq. initial_cond) from the input jets at rows 0.. of ``T``."""
+    NC = T.shape[1]
+    iyu = 2 * n + 6
+    iuz = ITH + n - 1
+    im = iuz + n
+    ang = wk
+    t1 = wk + 1
+    s = wk + 2
+    c = wk + 3
+    for r in range(state_size(n)):
+        jzero(T, y + r)
+    # R(0) = R_z(alpha_1 - beta_1 u_1z(0))
+    jmul(T, t1, 1, iyu, M, P, pa, pb)
+    jsub(T, ang, 0, t1)
+    jsincos(T, s, c, ang, M, P, pa, pb)
+    for k in range(NC):
+        T[y, k] = T[c, k]
+        T[y + 1, k] = -T[s, k]
+        T[y + 3, k] = T[s, k]
+        T[y + 4, k] = T[c, k]
+    T[y + 8, 0] = 1.0
+    # theta_i(0) = alpha_i - alpha_1 - (beta_i u_iz(0) - beta_1 u_1z(0))
+    for i in range(1, n):
+        row = y + ITH + i - 1
+        for k in range(NC):
+            T[row, k] = T[2 * i, k] - T[0, k] + T[t1, k]
+        jfma(T, row, 2 * i + 1, iyu + i, -1.0, M, P, pa, pb)
+    for i in range(n):
+        for k in range(NC):
+            T[y + iuz + i, k] = T[iyu + i, k]
+    for k in range(NC):
+        T[y + im, k] = T[iyu + n, k]
+        T[y + im + 1, k] = T[iyu + n + 1, k]
+
+
+@njit(cache=True)
+def integrate(tp, q, T, points, steps, M, P, pa, pb, Ypts, path):
+    """Integrate the jets from ``s = 0`` to the tip (fixed-step RK4, ``steps`` per segment).
+
+    ``T`` holds the input jets ``X`` in rows ``0 .. 3n+7`` and room for the state and
+    scratch (see :func:`work_rows`). Writes the jets at each body point into ``Ypts`` and the
+    state values after every step into ``path`` (rows ``[s, y...]``, see :func:`path_rows`).
+    Returns ``(row of the tip state in T, RHS evaluations, path rows used)``.
+    """
+    n = tp.shape[0]
+    NS = state_size(n)
+    NC = T.shape[1]
+    lj = 3 * n + 8
+    y = lj + 1
+    yt = y + NS
+    k1 = yt + NS
+    k2 = k1 + NS
+    k3 = k2 + NS
+    k4 = k3 + NS
+    wk = k4 + NS
+    s_dep, s_off, e_dep, e_off, present, curved, point_at, nominal = layout(tp, q, points)
+    initial_state(T, y, n, M, P, pa, pb, wk)
+    s_now = 0.0
+    row = 0
+    path[0, 0] = 0.0
+    for r in range(NS):
+        path[0, 1 + r] = T[y + r, 0]
+    evals = 0
+    for g in range(s_dep.shape[0]):
+        # segment length jet: (beta_e + off_e) - (beta_s + off_s)
+        jzero(T, lj)
+        if e_dep[g] >= 0:
+            jaxpy(T, lj, 1.0, 2 * e_dep[g] + 1)
+        if s_dep[g] >= 0:
+            jaxpy(T, lj, -1.0, 2 * s_dep[g] + 1)
+        T[lj, 0] = nominal[g]
+        nsteps = steps if nominal[g] > 0.0 else 1
+        h = 1.0 / nsteps
+        for _ in range(nsteps):
+            rhs(T, y, k1, g, tp, present, curved, M, P, pa, pb, wk)
+            for r in range(NS):
+                for k in range(NC):
+                    T[yt + r, k] = T[y + r, k] + 0.5 * h * T[k1 + r, k]
+            rhs(T, yt, k2, g, tp, present, curved, M, P, pa, pb, wk)
+            for r in range(NS):
+                for k in range(NC):
+                    T[yt + r, k] = T[y + r, k] + 0.5 * h * T[k2 + r, k]
+            rhs(T, yt, k3, g, tp, present, curved, M, P, pa, pb, wk)
+            for r in range(NS):
+                for k in range(NC):
+                    T[yt + r, k] = T[y + r, k] + h * T[k3 + r, k]
+            rhs(T, yt, k4, g, tp, present, curved, M, P, pa, pb, wk)
+            h6 = h / 6.0
+            for r in range(NS):
+                for k in range(NC):
+                    T[y + r, k] += h6 * (T[k1 + r, k] + 2.0 * (T[k2 + r, k] + T[k3 + r, k])
+                                         + T[k4 + r, k])
+            evals += 4
+            s_now += nominal[g] * h
+            if nominal[g] > 0.0:
+                row += 1
+                path[row, 0] = s_now
+                for r in range(NS):
+                    path[row, 1 + r] = T[y + r, 0]
+        if point_at[g] >= 0:
+            for r in range(NS):
+                for k in range(NC):
+                    Ypts[point_at[g], r, k] = T[y + r, k]
+    return y, evals, row + 1
+
+
+@njit(cache=True)
+def work_rows(n):
+    """Rows of the jet array ``T`` used by :func:`integrate`."""
+    return 3 * n + 8 + 1 + 6 * state_size(n) + 10 + 2 * n
+
+
+@njit(cache=True)
+def boundary(T, y, tp, M, P, pa, pb):
+    """Scaled boundary residual jets ``b`` (eq. boundary_definition), in 1/m.
+
+    ``b_1 = (G J_1 u_1z - e3^T R^T L) / (G J_1)``, ``b_i = u_iz(s_e,i)`` and
+    ``b_xy = (m_xy - (R^T L)_xy) / sum E I``. Uses the scratch rows after the state.
+    """
+    n = tp.shape[0]
+    NC = T.shape[1]
+    iuz = ITH + n - 1
+    im = iuz + n
+    iL = 2 * n + 3
+    rtl = y + state_size(n)  # scratch: three rows after the tip state
+    for col in range(3):
+        jzero(T, rtl + col)
+        for r in range(3):
+            jfma(T, rtl + col, y + 3 * r + col, iL + r, 1.0, M, P, pa, pb)
+    b = np.empty((n + 2, NC))
+    gj1 = tp[0, 1]
+    sum_ei = 0.0
+    for i in range(n):
+        sum_ei += tp[i, 0]
+    for k in range(NC):
+        b[0, k] = T[y + iuz, k] - T[rtl + 2, k] / gj1
+        b[n, k] = (T[y + im, k] - T[rtl, k]) / sum_ei
+        b[n + 1, k] = (T[y + im + 1, k] - T[rtl + 1, k]) / sum_ei
+    for i in range(1, n):
+        for k in range(NC):
+            b[i, k] = T[y + iuz + i, k]
+    return b
+
+
+@njit(cache=True)
+def input_jets(q, w, yu, S1, S2):
+    """Jet array ``T`` with the input jets ``X`` (values, first-order seeds ``S1``, second-order
+    seeds ``S2``) in its first rows and room for :func:`integrate`."""
+    NX = q.shape[0] + 6 + yu.shape[0]
+    M = S1.shape[1]
+    P = S2.shape[1]
+    X = np.zeros((work_rows(yu.shape[0] - 2), 1 + M + P))
+    nq = q.shape[0]
+    for r in range(nq):
+        X[r, 0] = q[r]
+    for r in range(6):
+        X[nq + r, 0] = w[r]
+    for r in range(yu.shape[0]):
+        X[nq + 6 + r, 0] = yu[r]
+    X[:NX, 1:1 + M] = S1
+    X[:NX, 1 + M:] = S2
+    return X
+
+
+@njit(cache=True)
+def path_rows(tp, q, points, steps):
+    """Rows needed by ``integrate``'s ``path`` output."""
+    nominal = layout(tp, q, points)[7]
+    rows = 1
+    for g in range(nominal.shape[0]):
+        if nominal[g] > 0.0:
+            rows += steps
+    return rows
+
+
+@njit(cache=True)
+def evaluate(tp, q, w, yu, S1, S2, pa, pb, points, steps):
+    """One integration with seeded inputs: returns ``(Y_tip, b, Y_points, path, evals)``."""
+    n = tp.shape[0]
+    M = S1.shape[1]
+    P = S2.shape[1]
+    T = input_jets(q, w, yu, S1, S2)
+    Ypts = np.zeros((points.shape[0], state_size(n), 1 + M + P))
+    path = np.empty((path_rows(tp, q, points, steps), 1 + state_size(n)))
+    y, evals, rows = integrate(tp, q, T, points, steps, M, P, pa, pb, Ypts, path)
+    b = boundary(T, y, tp, M, P, pa, pb)
+    return T[y:y + state_size(n)].copy(), b, Ypts, path[:rows], evals
+
+
+@njit(cache=True)
+def _residual(tp, q, w, yu, S1, S2, pa, pb, points, steps):
+    """Residual ``b``, ``B_u = d b / d y_u(0)``, max-norm and squared 2-norm (``inf`` on NaN)."""
+    Y, b, Ypts, path, evals = evaluate(tp, q, w, yu, S1, S2, pa, pb, points, steps)
+    r = b[:, 0].copy()
+    Bu = b[:, 1:].copy()
+    norm = 0.0
+    sq = 0.0
+    for k in range(r.shape[0]):
+        a = abs(r[k])
+        if not a <= 1e300:  # NaN or inf
+            return r, Bu, np.inf, np.inf, path, evals
+        norm = max(norm, a)
+        sq += a * a
+    for i in range(Bu.shape[0]):
+        for j in range(Bu.shape[1]):
+            if not abs(Bu[i, j]) <= 1e300:
+                return r, Bu, np.inf, np.inf, path, evals
+    return r, Bu, norm, sq, path, evals
+
+
+@njit(cache=True)
+def newton(tp, q, w, yu0, steps, tol, max_iter):
+    """Damped Newton shooting with the exact residual Jacobian and an Armijo backtracking line
+    search on ``|b|^2``.
+
+    Returns ``(yu, residual, iterations, B_u, path, rhs_evaluations, converged)``; the
+    residual is the max-norm of the scaled boundary residual (1/m), ``inf`` if NaN appeared.
+    """
+    n = tp.shape[0]
+    nu = n + 2
+    nq = 2 * n
+    S1 = np.zeros((nq + 6 + nu, nu))
+    for k in range(nu):
+        S1[nq + 6 + k, k] = 1.0
+    S2 = np.zeros((nq + 6 + nu, 0))
+    pa = np.zeros(0, np.int64)
+    pb = np.zeros(0, np.int64)
+    points = np.zeros(0)
+    yu = yu0.copy()
+    r, Bu, norm, sq, path, evals = _residual(tp, q, w, yu, S1, S2, pa, pb, points, steps)
+    total = evals
+    it = 0
+    if not norm < np.inf:
+        return yu, norm, it, Bu, path, total, False
+    while norm > tol and it < max_iter:
+        it += 1
+        delta = np.linalg.solve(Bu, -r)
+        if not np.all(np.isfinite(delta)):
+            return yu, norm, it, Bu, path, total, False
+        t = 1.0
+        accepted = False
+        for _ in range(20):
+            trial = yu + t * delta
+            r2, Bu2, norm2, sq2, path2, evals = _residual(tp, q, w, trial, S1, S2, pa, pb,
+                                                          points, steps)
+            total += evals
+            if sq2 <= (1.0 - 1e-4 * t) * sq or norm2 <= tol:
+                yu = trial
+                r = r2
+                Bu = Bu2
+                norm = norm2
+                sq = sq2
+                path = path2
+                accepted = True
+                break
+            t *= 0.5
+        if not accepted:
+            return yu, norm, it, Bu, path, total, False
+    return yu, norm, it, Bu, path, total, norm <= tol

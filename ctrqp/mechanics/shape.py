@@ -1,0 +1,97 @@
+"""The solved shape of a robot: backbone samples, tip pose and the shooting solution."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from ctrqp.robot import Robot
+
+
+@dataclass(frozen=True)
+class Shape:
+    """Equilibrium shape of a robot at joints ``q`` under the tip ``wrench`` (world frame).
+
+    Attributes
+    ----------
+    s:
+        Arc-length samples (m), from the base plane ``s = 0`` to the tip ``s_e,1``.
+    positions, rotations:
+        Backbone points ``p(s)`` (N x 3, m) and frames ``R(s)`` of tube 1 (N x 3 x 3).
+    theta:
+        Relative twist angles ``theta_i(s)`` of tubes 2..n (N x (n-1), rad).
+    torsion:
+        Torsion rates ``u_iz(s)`` (N x n, 1/m); frozen after tube i ends.
+    moment:
+        Total internal moment ``m^b(s)`` in the first material frame (N x 3, N m).
+    y_u0:
+        The solved unknown initial values ``[u_1z(0), ..., u_nz(0), m_x^b(0), m_y^b(0)]``.
+    residual:
+        Max-norm of the scaled boundary residual (1/m) at the solution.
+    iterations, rhs_evaluations:
+        Newton iterations and right-hand-side evaluations spent by the solve.
+    bc_jacobian:
+        ``B_u = d b / d y_u(0)`` at the solution (scaled residual, eq. IVP_db).
+    bc_condition:
+        2-norm condition number of ``B_u``: large values mean the solution is close to a
+        bifurcation (elastic instability / snapping), where equilibria merge.
+    method:
+        How the solve converged: ``"newton"``, ``"continuation"`` or ``"scipy-root"``.
+    """
+
+    robot: Robot
+    q: np.ndarray
+    wrench: np.ndarray
+    s: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray
+    theta: np.ndarray
+    torsion: np.ndarray
+    moment: np.ndarray
+    y_u0: np.ndarray
+    residual: float
+    iterations: int
+    rhs_evaluations: int
+    bc_jacobian: np.ndarray
+    bc_condition: float
+    method: str
+
+    @property
+    def tip(self) -> np.ndarray:
+        """Tip pose ``g(s_e,1)`` as a 4 x 4 homogeneous matrix."""
+        g = np.eye(4)
+        g[:3, :3] = self.rotations[-1]
+        g[:3, 3] = self.positions[-1]
+        return g
+
+    @property
+    def tip_position(self) -> np.ndarray:
+        """Tip position ``p(s_e,1)`` (m)."""
+        return self.positions[-1].copy()
+
+    @property
+    def length(self) -> float:
+        """Arc length of the backbone, ``s_e,1`` (m)."""
+        return float(self.s[-1])
+
+    @classmethod
+    def from_path(cls, robot: Robot, q: np.ndarray, wrench: np.ndarray, path: np.ndarray,
+                  **solution) -> Shape:
+        """Build a shape from the core's ``path`` rows ``[s, R (9), p (3), theta, u_z, m_xy]``."""
+        n = robot.n
+        s = path[:, 0].copy()
+        rotations = path[:, 1:10].reshape(-1, 3, 3).copy()
+        positions = path[:, 10:13].copy()
+        theta = path[:, 13:12 + n].copy()
+        torsion = path[:, 12 + n:12 + 2 * n].copy()
+        m_xy = path[:, 12 + 2 * n:14 + 2 * n]
+        ends = q[1::2] + robot.lengths
+        present = s[:, None] <= ends[None, :] + 1e-15
+        gj = np.array([t.torsional_stiffness for t in robot.tubes])
+        m_z = np.sum(present * gj[None, :] * torsion, axis=1)
+        moment = np.column_stack([m_xy, m_z])
+        return cls(robot=robot, q=q, wrench=wrench, s=s, positions=positions,
+                   rotations=rotations, theta=theta, torsion=torsion, moment=moment, **solution)

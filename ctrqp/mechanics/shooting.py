@@ -1,0 +1,159 @@
+"""Robust shooting for the Cosserat-rod BVP (eqs. compact_odes .. boundary_definition).
+
+Strategy, cheapest first; each stage stops as soon as the scaled boundary residual (1/m,
+see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
+
+1. damped Newton with the exact residual Jacobian ``B_u`` (first-order jets) and a
+   backtracking line search, from ``guess`` (a previous :class:`Shape` or ``y_u0``: the
+   warm start follows the equilibrium branch it is given) or, cold, from ``y_u0 = 0``
+   (untwisted tubes, zero base moment -- deterministic);
+2. load continuation: solve unloaded from the same start, then ramp the wrench with
+   adaptive increments, each predicted from global equilibrium (``m(0) = L + p_tip x F``);
+3. SciPy ``root(method="hybr")`` with the exact Jacobian from the best iterate.
+
+If none converges, :class:`~ctrqp.errors.ConvergenceError` carries the best residual. A NaN
+residual is never taken as converged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import scipy.optimize
+
+from ctrqp.errors import ConfigurationError, ConvergenceError
+from ctrqp.mechanics import core
+from ctrqp.mechanics.shape import Shape
+
+TOLERANCE = 1e-10
+"""Convergence threshold on the max-norm of the scaled boundary residual (1/m)."""
+
+MAX_ITER = 30
+
+
+def check_wrench(wrench: Sequence[float] | np.ndarray | None) -> np.ndarray:
+    """The tip wrench ``[F, L]`` as a float array (zeros for ``None``)."""
+    if wrench is None:
+        return np.zeros(6)
+    arr = np.asarray(wrench, dtype=np.float64)
+    if arr.shape != (6,):
+        raise ConfigurationError(f"wrench must be [Fx, Fy, Fz, Lx, Ly, Lz], got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigurationError(f"wrench must be finite, got {arr}")
+    return arr
+
+
+def initial_guess(robot, guess) -> np.ndarray:
+    """``y_u(0)`` to start from: a previous shape's, an explicit vector, or zeros."""
+    nu = robot.n + 2
+    if guess is None:
+        return np.zeros(nu)
+    if isinstance(guess, Shape):
+        if guess.robot.n != robot.n:
+            raise ConfigurationError("guess shape belongs to a robot with another tube count")
+        return guess.y_u0.copy()
+    arr = np.asarray(guess, dtype=np.float64)
+    if arr.shape != (nu,) or not np.all(np.isfinite(arr)):
+        raise ConfigurationError(f"guess y_u0 must be {nu} finite numbers, got {arr}")
+    return arr
+
+
+def _newton(robot, q, w, yu):
+    try:
+        return core.newton(robot._params, q, w, yu, robot.steps, TOLERANCE, MAX_ITER)
+    except Exception:  # singular B_u inside numba's LAPACK call
+        return None
+
+
+def _equilibrium_guess(robot, q, w, yu, tip):
+    """Predict ``y_u(0)`` under load ``w`` from global equilibrium of the robot with tip ``tip``.
+
+    The internal moment at the base is ``m(0) = L + p_tip x F`` (world frame); its body-frame
+    bending part is ``m_xy^b(0)`` and its axial part ``G sum J_i u_iz(0)``.
+    """
+    n = robot.n
+    a = q[0] - q[1] * yu[0]
+    c, s_ = np.cos(a), np.sin(a)
+    R0 = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+    m = R0.T @ (w[3:] + np.cross(tip, w[:3]))
+    gj = robot._params[:, 1]
+    out = yu.copy()
+    out[:n] += (m[2] - gj @ yu[:n]) / gj.sum()
+    out[n:] = m[:2]
+    return out
+
+
+def _continuation(robot, q, w, yu):
+    """Ramp the wrench from 0 to ``w`` with equilibrium predictors; the Newton result at full
+    load or ``None``."""
+    res = _newton(robot, q, np.zeros(6), yu)
+    if res is None or not res[6]:
+        return None
+    lam, dlam = 0.0, 1.0
+    evals = res[5]
+    while lam < 1.0:
+        target = min(1.0, lam + dlam)
+        trial = _newton(robot, q, target * w,
+                        _equilibrium_guess(robot, q, target * w, res[0], res[4][-1, 10:13]))
+        if trial is not None and trial[6]:
+            evals += trial[5]
+            lam, res = target, trial
+            dlam = min(2.0 * dlam, 1.0)
+        else:
+            dlam *= 0.5
+            if dlam < 1.0 / 1024:
+                return None
+    return res[:5] + (evals, True)
+
+
+def _scipy_root(robot, q, w, yu):
+    tp, steps = robot._params, robot.steps
+    nu, nq = robot.n + 2, robot.dof
+    S1 = np.zeros((nq + 6 + nu, nu))
+    S1[nq + 6:, :] = np.eye(nu)
+    S2 = np.zeros((nq + 6 + nu, 0))
+    empty_i = np.zeros(0, np.int64)
+
+    def fun(y):
+        r, Bu, norm, _, _, _ = core._residual(tp, q, w, y, S1, S2, empty_i, empty_i, np.zeros(0),
+                                           steps)
+        if not np.isfinite(norm):
+            return np.full(nu, 1e6), np.eye(nu)
+        return r, Bu
+
+    sol = scipy.optimize.root(fun, yu, jac=True, method="hybr", options={"xtol": 1e-14})
+    # polish with Newton so that the result meets the tolerance and carries the path
+    res = _newton(robot, q, w, sol.x)
+    if res is not None and res[6]:
+        return res
+    return None
+
+
+def solve_shape(robot, q, wrench=None, *, guess=None) -> Shape:
+    """Solve the BVP for joints ``q`` and tip wrench ``[F, L]``; see the module docstring."""
+    q = robot.check_q(q)
+    w = check_wrench(wrench)
+    yu = initial_guess(robot, guess)
+    best = np.inf
+    method = "newton"
+    res = _newton(robot, q, w, yu)
+    if res is not None:
+        best = min(best, res[1])
+    if res is None or not res[6]:
+        method = "continuation"
+        res = _continuation(robot, q, w, yu) if np.any(w != 0.0) else None
+    if res is None or not res[6]:
+        method = "scipy-root"
+        res = _scipy_root(robot, q, w, yu)
+    if res is None or not res[6]:
+        raise ConvergenceError(
+            f"shooting did not converge for q = {np.array2string(q, precision=6)}, wrench = "
+            f"{np.array2string(w, precision=6)}: best scaled boundary residual {best:.3g} 1/m "
+            f"(tolerance {TOLERANCE:g}) after Newton, load continuation and SciPy root",
+            residual=best, q=q, wrench=w)
+    yu, residual, iterations, Bu, path, evals, _ = res
+    return Shape.from_path(robot, q, w, path, y_u0=yu, residual=float(residual),
+                           iterations=int(iterations), rhs_evaluations=int(evals),
+                           bc_jacobian=Bu, bc_condition=float(np.linalg.cond(Bu)),
+                           method=method)
