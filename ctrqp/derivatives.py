@@ -85,10 +85,11 @@ def check_points(shape: Shape, points: Sequence[float] | None) -> np.ndarray:
         raise ConfigurationError(f"points must be a 1-D list of arc lengths, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ConfigurationError(f"points must be finite, got {arr}")
-    if np.any(arr < 0.0) or np.any(arr > shape.length):
+    tip = shape.length
+    if np.any(arr < 0.0) or np.any(arr > tip * (1 + 1e-12)):
         raise ConfigurationError(
-            f"body points must lie on the backbone [0, {shape.length:.6g}] m, got {arr}")
-    return arr
+            f"body points must lie on the backbone [0, {tip:.6g}] m, got {arr}")
+    return np.minimum(arr, tip)
 
 
 def _vee(A: np.ndarray) -> np.ndarray:
@@ -98,7 +99,8 @@ def _vee(A: np.ndarray) -> np.ndarray:
 
 
 def _split(Y: np.ndarray):
-    """Rotation and position parts of state jets ``Y`` (..., NS, K) as (..., K, 3, 3), (..., K, 3)."""
+    """Rotation and position parts of state jets ``Y`` (..., NS, K) as (..., K, 3, 3) and
+    (..., K, 3)."""
     R = np.moveaxis(Y[..., 0:9, :], -1, -2).reshape(*Y.shape[:-2], Y.shape[-1], 3, 3)
     p = np.moveaxis(Y[..., 9:12, :], -1, -2)
     return R, p
@@ -115,16 +117,16 @@ def first_order_twists(Y0: np.ndarray, Yd: np.ndarray):
     return np.vstack([v.T, omega.T]), pd.T
 
 
-def _pair_table(nq: int, m: int):
-    """Direction pairs (a, b), a < nq, a <= b < m, and the index of each (a, b) / (b, a)."""
-    pa, pb = [], []
+def pair_index(nq: int, m: int) -> np.ndarray:
+    """Column of the second-order pair (a, b) = (b, a), a < nq, a <= b < m, in the jets'
+    row-major triangle order (see :mod:`ctrqp.mechanics.jets`); -1 where not computed."""
     index = -np.ones((m, m), dtype=np.int64)
+    count = 0
     for a in range(nq):
         for b in range(a, m):
-            index[a, b] = index[b, a] = len(pa)
-            pa.append(a)
-            pb.append(b)
-    return np.array(pa, np.int64), np.array(pb, np.int64), index
+            index[a, b] = index[b, a] = count
+            count += 1
+    return index
 
 
 def second_order_twists(Y0, Y1, Y2, index, nq, m):
@@ -164,14 +166,15 @@ def kinematics_at(shape: Shape, *, hessians: bool = False,
     nu = n + 2
     nx = nq + 6 + nu
     m = nq + 6
-    tp, steps = robot._params, robot.steps
+    tp, max_step = robot._params, robot.max_step
     pts = check_points(shape, points)
+    order = np.argsort(pts, kind="stable")
+    back = np.argsort(order)
     q, w, yu = shape.q, shape.wrench, shape.y_u0
-    empty = np.zeros(0, np.int64)
 
     # pass 1: first order along every input (E, V and B)
-    Y, b, Yp, _, evals = core.evaluate(tp, q, w, yu, np.eye(nx), np.zeros((nx, 0)), empty,
-                                       empty, pts, steps)
+    Y, b, Yp, _, evals = core.evaluate(tp, q, w, yu, np.eye(nx), 0, pts[order], max_step)
+    Yp = Yp[back]
     Bu = b[:, 1 + m:]
     Z = -np.linalg.solve(Bu, b[:, 1:1 + m])  # d y_u(0) / d(q, w)
 
@@ -192,9 +195,9 @@ def kinematics_at(shape: Shape, *, hessians: bool = False,
     if hessians:
         # pass 2: second order along the total directions d_k = [e_k; Z_k]
         S1 = np.vstack([np.eye(m), Z])
-        pa, pb, index = _pair_table(nq, m)
-        Y2, b2, Yp2, _, evals2 = core.evaluate(tp, q, w, yu, S1, np.zeros((nx, len(pa))), pa,
-                                               pb, pts, steps)
+        index = pair_index(nq, m)
+        Y2, b2, Yp2, _, evals2 = core.evaluate(tp, q, w, yu, S1, nq, pts[order], max_step)
+        Yp2 = Yp2[back]
         evals += evals2
         Vu = Y[:, 1 + m:]
         Zab = -np.linalg.solve(Bu, b2[:, 1 + m:])  # d^2 y_u(0) / dx_a dx_b

@@ -24,6 +24,10 @@ if TYPE_CHECKING:
     from ctrqp.mechanics.shape import Shape
 
 
+DEFAULT_MAX_STEP = 0.003
+"""Default RK4 step bound (m); see the accuracy study in the README."""
+
+
 @dataclass(frozen=True)
 class Tube:
     """One pre-curved super-elastic tube with planar pre-curvature ``u* = [kappa, 0, 0]``.
@@ -98,13 +102,14 @@ class Tube:
 class Robot:
     """A concentric tube robot: tubes innermost first.
 
-    ``steps`` is the fixed RK4 step count per integration segment of the numerical core
-    (see :mod:`ctrqp.mechanics.core`); the default is chosen from the accuracy study in the
-    README.
+    ``max_step`` (m) sets the fixed RK4 grid of the numerical core: each segment between
+    breakpoints gets ``max(2, ceil(length / max_step))`` steps (see
+    :func:`ctrqp.mechanics.core.segment_steps`); the default is chosen from the accuracy study
+    in the README.
     """
 
     tubes: tuple[Tube, ...]
-    steps: int = 16
+    max_step: float = DEFAULT_MAX_STEP
     name: str = "robot"
     _params: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -123,8 +128,10 @@ class Robot:
                     f"tubes {k + 1} and {k + 2} do not nest: outer diameter of tube {k + 1} "
                     f"({inner.outer_diameter}) exceeds inner diameter of tube {k + 2} "
                     f"({outer.inner_diameter})")
-        if not isinstance(self.steps, (int, np.integer)) or self.steps < 1:
-            raise RobotDefinitionError(f"steps must be a positive integer, got {self.steps!r}")
+        if not (isinstance(self.max_step, (int, float, np.floating)) and 0.0 < self.max_step
+                < math.inf):
+            raise RobotDefinitionError(f"max_step must be a positive length (m), got "
+                                       f"{self.max_step!r}")
         params = np.array([[t.bending_stiffness, t.torsional_stiffness, t.curvature,
                             t.straight_length, t.length] for t in tubes], dtype=np.float64)
         object.__setattr__(self, "_params", params)
@@ -256,7 +263,7 @@ class Robot:
         return kinematics(self, q, wrench, hessians=hessians, points=points, guess=guess)
 
 
-def paper_robot(steps: int | None = None) -> Robot:
+def paper_robot(max_step: float = DEFAULT_MAX_STEP) -> Robot:
     """The three-tube robot of the paper's Table 2 (gamma limits 10 .. 200 mm)."""
     spec = [  # ID, OD, straight, curved (m), curvature (1/m)
         (0.640e-3, 0.840e-3, 0.500, 0.040, 20.0),
@@ -266,6 +273,4 @@ def paper_robot(steps: int | None = None) -> Robot:
     tubes = tuple(Tube(inner_diameter=i, outer_diameter=o, straight_length=ls, curved_length=lc,
                        curvature=k, youngs_modulus=60e9, shear_modulus=23.1e9, gamma_min=0.010,
                        gamma_max=0.200) for i, o, ls, lc, k in spec)
-    if steps is None:
-        return Robot(tubes, name="paper")
-    return Robot(tubes, steps=steps, name="paper")
+    return Robot(tubes, max_step=max_step, name="paper")

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ctrqp.mechanics.jets import jaxpy, jfma, jmul, jscale, jsincos, jsub, jzero
+from ctrqp.mechanics.jets import jaxpy, jfma, jmul, jscale, jsincos, jsub, jzero, pair_count
 
 IP = 9  # first index of p in the state
 ITH = 12  # first index of theta_2
@@ -40,47 +40,32 @@ def state_size(n):
 
 
 @njit(cache=True)
-def layout(tp, q, points):
+def layout(tp, q):
     """Breakpoints and integration segments of configuration ``q``.
 
     ``tp`` rows: ``[E I, G J, kappa, l_s, l]`` per tube. Returns, per segment: the tube whose
-    ``beta`` moves its start / end (-1: none) and constant offsets, the present and curved
-    masks, and the index of the body point recorded at its end (-1: none).
+    ``beta`` moves its start / end (-1: none), the present and curved masks, and its nominal
+    length.
     """
     n = tp.shape[0]
-    npts = points.shape[0]
-    nb_max = 2 * n + npts
-    val = np.empty(nb_max)
-    dep = np.empty(nb_max, np.int64)
-    off = np.empty(nb_max)
-    kind = np.empty(nb_max, np.int64)  # 0 point, 1 transition, 2 end
-    who = np.empty(nb_max, np.int64)  # tube or point index
+    val = np.empty(2 * n)
+    dep = np.empty(2 * n, np.int64)
+    kind = np.empty(2 * n, np.int64)  # 1 transition, 2 end
     clipped = np.zeros(n, np.bool_)
     nb = 0
-    for j in range(npts):
-        val[nb] = points[j]
-        dep[nb] = -1
-        off[nb] = points[j]
-        kind[nb] = 0
-        who[nb] = j
-        nb += 1
     for i in range(n):
         beta = q[2 * i + 1]
         st = beta + tp[i, 3]
         if st > 0.0:
             val[nb] = st
             dep[nb] = i
-            off[nb] = tp[i, 3]
             kind[nb] = 1
-            who[nb] = i
             nb += 1
         else:
             clipped[i] = True
         val[nb] = beta + tp[i, 4]
         dep[nb] = i
-        off[nb] = tp[i, 4]
         kind[nb] = 2
-        who[nb] = i
         nb += 1
     # insertion sort by (value, kind, end order: outer tubes first)
     order = np.arange(nb)
@@ -95,56 +80,45 @@ def layout(tp, q, points):
             elif val[o] == val[k]:
                 if kind[o] > kind[k]:
                     later = True
-                elif kind[o] == kind[k] and kind[k] == 2 and who[o] < who[k]:
+                elif kind[o] == kind[k] and kind[k] == 2 and dep[o] < dep[k]:
                     later = True
             if not later:
                 break
             order[b + 1] = o
             b -= 1
         order[b + 1] = k
-    nseg = nb
-    s_dep = np.empty(nseg, np.int64)
-    s_off = np.empty(nseg)
-    e_dep = np.empty(nseg, np.int64)
-    e_off = np.empty(nseg)
-    present = np.zeros((nseg, n), np.bool_)
-    curved = np.zeros((nseg, n), np.bool_)
-    point_at = np.full(nseg, -1, np.int64)
-    nominal = np.empty(nseg)
+    s_dep = np.empty(nb, np.int64)
+    e_dep = np.empty(nb, np.int64)
+    present = np.zeros((nb, n), np.bool_)
+    curved = np.zeros((nb, n), np.bool_)
+    nominal = np.empty(nb)
     ended = np.zeros(n, np.bool_)
     bent = clipped.copy()
     prev_dep = -1
-    prev_off = 0.0
     prev_val = 0.0
-    for g in range(nseg):
+    for g in range(nb):
         k = order[g]
         s_dep[g] = prev_dep
-        s_off[g] = prev_off
         e_dep[g] = dep[k]
-        e_off[g] = off[k]
         nominal[g] = val[k] - prev_val
         for i in range(n):
             present[g, i] = not ended[i]
             curved[g, i] = bent[i] and not ended[i]
-        if kind[k] == 0:
-            point_at[g] = who[k]
-        elif kind[k] == 1:
-            bent[who[k]] = True
+        if kind[k] == 1:
+            bent[dep[k]] = True
         else:
-            ended[who[k]] = True
+            ended[dep[k]] = True
         prev_dep = dep[k]
-        prev_off = off[k]
         prev_val = val[k]
-    return s_dep, s_off, e_dep, e_off, present, curved, point_at, nominal
+    return s_dep, e_dep, present, curved, nominal
 
 
 @njit(cache=True)
-def rhs(T, y, d, g, tp, present, curved, M, P, pa, pb, wk):
+def rhs(T, y, d, g, tp, present, curved, M, R, wk):
     """``T[d:d+NS] = L f(T[y:y+NS])`` on segment ``g`` (eqs. ode_kinematics,
     kinematics_relations), in jets. Inputs ``X`` sit at rows 0.., the length jet at row NX,
     scratch rows at ``wk``."""
     n = tp.shape[0]
-    NC = T.shape[1]
     lj = 3 * n + 8
     iF = 2 * n
     iuz = ITH + n - 1
@@ -172,7 +146,7 @@ def rhs(T, y, d, g, tp, present, curved, M, P, pa, pb, wk):
         if curved[g, i]:
             s_i = wk + 8 + 2 * i
             c_i = wk + 9 + 2 * i
-            jsincos(T, s_i, c_i, y + ITH + i - 1, M, P, pa, pb)
+            jsincos(T, s_i, c_i, y + ITH + i - 1, M, R)
             w = tp[i, 0] * tp[i, 2] * invK
             jaxpy(T, ux, w, c_i)
             jaxpy(T, uy, w, s_i)
@@ -186,13 +160,13 @@ def rhs(T, y, d, g, tp, present, curved, M, P, pa, pb, wk):
         row = d + iuz + i
         if curved[g, i]:
             if i == 0:
-                jmul(T, row, lj, uy, M, P, pa, pb)
+                jmul(T, row, lj, uy, M, R)
             else:
                 s_i = wk + 8 + 2 * i
                 c_i = wk + 9 + 2 * i
-                jmul(T, t1, c_i, uy, M, P, pa, pb)
-                jfma(T, t1, s_i, ux, -1.0, M, P, pa, pb)
-                jmul(T, row, lj, t1, M, P, pa, pb)
+                jmul(T, t1, c_i, uy, M, R)
+                jfma(T, t1, s_i, ux, -1.0, M, R)
+                jmul(T, row, lj, t1, M, R)
             jscale(T, row, -tp[i, 2] * tp[i, 0] / tp[i, 1], row)
         else:
             jzero(T, row)
@@ -201,43 +175,43 @@ def rhs(T, y, d, g, tp, present, curved, M, P, pa, pb, wk):
         row = d + ITH + i - 1
         if present[g, i]:
             jsub(T, t1, y + iuz + i, y + iuz)
-            jmul(T, row, lj, t1, M, P, pa, pb)
+            jmul(T, row, lj, t1, M, R)
         else:
             jzero(T, row)
     # R' = R (L u)^, p' = L R e3
-    jmul(T, uxL, lj, ux, M, P, pa, pb)
-    jmul(T, uyL, lj, uy, M, P, pa, pb)
-    jmul(T, uzL, lj, y + iuz, M, P, pa, pb)
+    jmul(T, uxL, lj, ux, M, R)
+    jmul(T, uyL, lj, uy, M, R)
+    jmul(T, uzL, lj, y + iuz, M, R)
     for r in range(3):
         R0 = y + 3 * r
         d0 = d + 3 * r
-        jmul(T, d0, R0 + 1, uzL, M, P, pa, pb)
-        jfma(T, d0, R0 + 2, uyL, -1.0, M, P, pa, pb)
-        jmul(T, d0 + 1, R0 + 2, uxL, M, P, pa, pb)
-        jfma(T, d0 + 1, R0, uzL, -1.0, M, P, pa, pb)
-        jmul(T, d0 + 2, R0, uyL, M, P, pa, pb)
-        jfma(T, d0 + 2, R0 + 1, uxL, -1.0, M, P, pa, pb)
-        jmul(T, d + IP + r, lj, R0 + 2, M, P, pa, pb)
+        jmul(T, d0, R0 + 1, uzL, M, R)
+        jfma(T, d0, R0 + 2, uyL, -1.0, M, R)
+        jmul(T, d0 + 1, R0 + 2, uxL, M, R)
+        jfma(T, d0 + 1, R0, uzL, -1.0, M, R)
+        jmul(T, d0 + 2, R0, uyL, M, R)
+        jfma(T, d0 + 2, R0 + 1, uxL, -1.0, M, R)
+        jmul(T, d + IP + r, lj, R0 + 2, M, R)
     # m_xy' = (-u^ m - e3^ R^T F)_xy
     #   m_x' = -u_y m_z + u_z m_y + (R^T F)_y,  m_y' = -u_z m_x + u_x m_z - (R^T F)_x
     dmx = d + im
     dmy = d + im + 1
-    jmul(T, dmx, uzL, y + im + 1, M, P, pa, pb)
-    jfma(T, dmx, uyL, mz, -1.0, M, P, pa, pb)
-    jmul(T, dmy, uxL, mz, M, P, pa, pb)
-    jfma(T, dmy, uzL, y + im, -1.0, M, P, pa, pb)
+    jmul(T, dmx, uzL, y + im + 1, M, R)
+    jfma(T, dmx, uyL, mz, -1.0, M, R)
+    jmul(T, dmy, uxL, mz, M, R)
+    jfma(T, dmy, uzL, y + im, -1.0, M, R)
     for col in range(2):
         jzero(T, rtf)
         for r in range(3):
-            jfma(T, rtf, y + 3 * r + col, iF + r, 1.0, M, P, pa, pb)
+            jfma(T, rtf, y + 3 * r + col, iF + r, 1.0, M, R)
         if col == 0:
-            jfma(T, dmy, lj, rtf, -1.0, M, P, pa, pb)
+            jfma(T, dmy, lj, rtf, -1.0, M, R)
         else:
-            jfma(T, dmx, lj, rtf, 1.0, M, P, pa, pb)
+            jfma(T, dmx, lj, rtf, 1.0, M, R)
 
 
 @njit(cache=True)
-def initial_state(T, y, n, M, P, pa, pb, wk):
+def initial_state(T, y, n, M, R, wk):
     """Initial conditions (eq. initial_cond) from the input jets at rows 0.. of ``T``."""
     NC = T.shape[1]
     iyu = 2 * n + 6
@@ -250,9 +224,9 @@ def initial_state(T, y, n, M, P, pa, pb, wk):
     for r in range(state_size(n)):
         jzero(T, y + r)
     # R(0) = R_z(alpha_1 - beta_1 u_1z(0))
-    jmul(T, t1, 1, iyu, M, P, pa, pb)
+    jmul(T, t1, 1, iyu, M, R)
     jsub(T, ang, 0, t1)
-    jsincos(T, s, c, ang, M, P, pa, pb)
+    jsincos(T, s, c, ang, M, R)
     for k in range(NC):
         T[y, k] = T[c, k]
         T[y + 1, k] = -T[s, k]
@@ -264,7 +238,7 @@ def initial_state(T, y, n, M, P, pa, pb, wk):
         row = y + ITH + i - 1
         for k in range(NC):
             T[row, k] = T[2 * i, k] - T[0, k] + T[t1, k]
-        jfma(T, row, 2 * i + 1, iyu + i, -1.0, M, P, pa, pb)
+        jfma(T, row, 2 * i + 1, iyu + i, -1.0, M, R)
     for i in range(n):
         for k in range(NC):
             T[y + iuz + i, k] = T[iyu + i, k]
@@ -274,84 +248,133 @@ def initial_state(T, y, n, M, P, pa, pb, wk):
 
 
 @njit(cache=True)
-def integrate(tp, q, T, points, steps, M, P, pa, pb, Ypts, path):
-    """Integrate the jets from ``s = 0`` to the tip (fixed-step RK4, ``steps`` per segment).
+def moving_length(T, row, s_dep, w_s, e_dep, w_e, value):
+    """Length jet ``w_s beta_s + w_e beta_e + const`` into ``row`` (inputs at rows 0..); the
+    value part is ``value`` (the constant is implied by it)."""
+    jzero(T, row)
+    if s_dep >= 0:
+        jaxpy(T, row, w_s, 2 * s_dep + 1)
+    if e_dep >= 0:
+        jaxpy(T, row, w_e, 2 * e_dep + 1)
+    T[row, 0] = value
 
-    ``T`` holds the input jets ``X`` in rows ``0 .. 3n+7`` and room for the state and
-    scratch (see :func:`work_rows`). Writes the jets at each body point into ``Ypts`` and the
-    state values after every step into ``path`` (rows ``[s, y...]``, see :func:`path_rows`).
-    Returns ``(row of the tip state in T, RHS evaluations, path rows used)``.
+
+STEP_OFFSET = 0.381966
+"""Offset of the step-count rounding, so that round segment lengths are not at a jump."""
+
+
+@njit(cache=True)
+def segment_steps(length, max_step):
+    """RK4 steps on a segment: ``ceil(length / max_step - STEP_OFFSET)``, at least 2 (1 for an
+    empty segment).
+
+    The count is fixed by the nominal configuration, so that the derivatives are those of the
+    discrete scheme. It changes where a segment length crosses ``(k + STEP_OFFSET) max_step``
+    (a jump of the size of the truncation error); the offset keeps those points away from
+    round lengths (multiples of ``max_step / 2``), where users' configurations tend to sit.
     """
-    n = tp.shape[0]
-    NS = state_size(n)
+    if length <= 0.0:
+        return 1
+    return max(2, int(np.ceil(length / max_step - STEP_OFFSET)))
+
+
+@njit(cache=True)
+def rk4_step(T, y, out, h, g, tp, present, curved, M, R, stages):
+    """One RK4 step of size ``h`` (in the normalised parameter) from rows ``y`` into rows
+    ``out`` (may equal ``y``); ``stages`` is the first of the 5 state blocks of scratch
+    (``yt, k1..k4``) followed by the RHS scratch rows."""
+    NS = state_size(tp.shape[0])
     NC = T.shape[1]
-    lj = 3 * n + 8
-    y = lj + 1
-    yt = y + NS
+    yt = stages
     k1 = yt + NS
     k2 = k1 + NS
     k3 = k2 + NS
     k4 = k3 + NS
     wk = k4 + NS
-    s_dep, s_off, e_dep, e_off, present, curved, point_at, nominal = layout(tp, q, points)
-    initial_state(T, y, n, M, P, pa, pb, wk)
+    rhs(T, y, k1, g, tp, present, curved, M, R, wk)
+    for r in range(NS):
+        for k in range(NC):
+            T[yt + r, k] = T[y + r, k] + 0.5 * h * T[k1 + r, k]
+    rhs(T, yt, k2, g, tp, present, curved, M, R, wk)
+    for r in range(NS):
+        for k in range(NC):
+            T[yt + r, k] = T[y + r, k] + 0.5 * h * T[k2 + r, k]
+    rhs(T, yt, k3, g, tp, present, curved, M, R, wk)
+    for r in range(NS):
+        for k in range(NC):
+            T[yt + r, k] = T[y + r, k] + h * T[k3 + r, k]
+    rhs(T, yt, k4, g, tp, present, curved, M, R, wk)
+    h6 = h / 6.0
+    for r in range(NS):
+        for k in range(NC):
+            T[out + r, k] = T[y + r, k] + h6 * (T[k1 + r, k] + 2.0 * (T[k2 + r, k] + T[k3 + r, k])
+                                                + T[k4 + r, k])
+
+
+@njit(cache=True)
+def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
+    """Integrate the jets from ``s = 0`` to the tip (fixed-step RK4, see :func:`segment_steps`).
+
+    ``T`` holds the input jets ``X`` in rows ``0 .. 3n+7`` and room for the state and
+    scratch (see :func:`work_rows`). Writes the state values after every step into ``path``
+    (rows ``[s, y...]``, see :func:`path_rows`) and the jets at each body point (fixed arc
+    lengths ``points``, ascending) into ``Ypts``. A body point is reached by a side step
+    from the grid node before it, of length ``s_j - s_node`` (a jet: the node moves with
+    beta), so body points never change the grid or the tip values. Returns
+    ``(row of the tip state in T, RHS evaluations, path rows used)``.
+    """
+    n = tp.shape[0]
+    NS = state_size(n)
+    lj = 3 * n + 8
+    y = lj + 1
+    yp = y + NS
+    stages = yp + NS
+    s_dep, e_dep, present, curved, nominal = layout(tp, q)
+    initial_state(T, y, n, M, R, stages)
     s_now = 0.0
     row = 0
     path[0, 0] = 0.0
     for r in range(NS):
         path[0, 1 + r] = T[y + r, 0]
     evals = 0
-    for g in range(s_dep.shape[0]):
-        # segment length jet: (beta_e + off_e) - (beta_s + off_s)
-        jzero(T, lj)
-        if e_dep[g] >= 0:
-            jaxpy(T, lj, 1.0, 2 * e_dep[g] + 1)
-        if s_dep[g] >= 0:
-            jaxpy(T, lj, -1.0, 2 * s_dep[g] + 1)
-        T[lj, 0] = nominal[g]
-        nsteps = steps if nominal[g] > 0.0 else 1
+    nxt = 0  # next body point
+    nseg = s_dep.shape[0]
+    for g in range(nseg):
+        nsteps = segment_steps(nominal[g], max_step)
         h = 1.0 / nsteps
-        for _ in range(nsteps):
-            rhs(T, y, k1, g, tp, present, curved, M, P, pa, pb, wk)
-            for r in range(NS):
-                for k in range(NC):
-                    T[yt + r, k] = T[y + r, k] + 0.5 * h * T[k1 + r, k]
-            rhs(T, yt, k2, g, tp, present, curved, M, P, pa, pb, wk)
-            for r in range(NS):
-                for k in range(NC):
-                    T[yt + r, k] = T[y + r, k] + 0.5 * h * T[k2 + r, k]
-            rhs(T, yt, k3, g, tp, present, curved, M, P, pa, pb, wk)
-            for r in range(NS):
-                for k in range(NC):
-                    T[yt + r, k] = T[y + r, k] + h * T[k3 + r, k]
-            rhs(T, yt, k4, g, tp, present, curved, M, P, pa, pb, wk)
-            h6 = h / 6.0
-            for r in range(NS):
-                for k in range(NC):
-                    T[y + r, k] += h6 * (T[k1 + r, k] + 2.0 * (T[k2 + r, k] + T[k3 + r, k])
-                                         + T[k4 + r, k])
+        for step in range(nsteps):
+            s_next = s_now + nominal[g] * h
+            last = g == nseg - 1 and step == nsteps - 1
+            while nxt < points.shape[0] and (points[nxt] < s_next or last):
+                sigma = step * h
+                moving_length(T, lj, s_dep[g], -(1.0 - sigma), e_dep[g], -sigma,
+                              points[nxt] - s_now)
+                rk4_step(T, y, yp, 1.0, g, tp, present, curved, M, R, stages)
+                evals += 4
+                for r in range(NS):
+                    for k in range(T.shape[1]):
+                        Ypts[nxt, r, k] = T[yp + r, k]
+                nxt += 1
+            moving_length(T, lj, s_dep[g], -1.0, e_dep[g], 1.0, nominal[g])
+            rk4_step(T, y, y, h, g, tp, present, curved, M, R, stages)
             evals += 4
-            s_now += nominal[g] * h
+            s_now = s_next
             if nominal[g] > 0.0:
                 row += 1
                 path[row, 0] = s_now
                 for r in range(NS):
                     path[row, 1 + r] = T[y + r, 0]
-        if point_at[g] >= 0:
-            for r in range(NS):
-                for k in range(NC):
-                    Ypts[point_at[g], r, k] = T[y + r, k]
     return y, evals, row + 1
 
 
 @njit(cache=True)
 def work_rows(n):
     """Rows of the jet array ``T`` used by :func:`integrate`."""
-    return 3 * n + 8 + 1 + 6 * state_size(n) + 10 + 2 * n
+    return 3 * n + 8 + 1 + 7 * state_size(n) + 10 + 2 * n
 
 
 @njit(cache=True)
-def boundary(T, y, tp, M, P, pa, pb):
+def boundary(T, y, tp, M, R):
     """Scaled boundary residual jets ``b`` (eq. boundary_definition), in 1/m.
 
     ``b_1 = (G J_1 u_1z - e3^T R^T L) / (G J_1)``, ``b_i = u_iz(s_e,i)`` and
@@ -366,7 +389,7 @@ def boundary(T, y, tp, M, P, pa, pb):
     for col in range(3):
         jzero(T, rtl + col)
         for r in range(3):
-            jfma(T, rtl + col, y + 3 * r + col, iL + r, 1.0, M, P, pa, pb)
+            jfma(T, rtl + col, y + 3 * r + col, iL + r, 1.0, M, R)
     b = np.empty((n + 2, NC))
     gj1 = tp[0, 1]
     sum_ei = 0.0
@@ -383,54 +406,54 @@ def boundary(T, y, tp, M, P, pa, pb):
 
 
 @njit(cache=True)
-def input_jets(q, w, yu, S1, S2):
-    """Jet array ``T`` with the input jets ``X`` (values, first-order seeds ``S1``, second-order
-    seeds ``S2``) in its first rows and room for :func:`integrate`."""
+def input_jets(q, w, yu, S1, R):
+    """Jet array ``T`` with the input jets ``X`` (values, first-order seeds ``S1``, zero
+    second-order parts for the pairs of the first ``R`` directions) in its first rows and room
+    for :func:`integrate`."""
     NX = q.shape[0] + 6 + yu.shape[0]
     M = S1.shape[1]
-    P = S2.shape[1]
-    X = np.zeros((work_rows(yu.shape[0] - 2), 1 + M + P))
+    T = np.zeros((work_rows(yu.shape[0] - 2), 1 + M + pair_count(M, R)))
     nq = q.shape[0]
     for r in range(nq):
-        X[r, 0] = q[r]
+        T[r, 0] = q[r]
     for r in range(6):
-        X[nq + r, 0] = w[r]
+        T[nq + r, 0] = w[r]
     for r in range(yu.shape[0]):
-        X[nq + 6 + r, 0] = yu[r]
-    X[:NX, 1:1 + M] = S1
-    X[:NX, 1 + M:] = S2
-    return X
+        T[nq + 6 + r, 0] = yu[r]
+    T[:NX, 1:1 + M] = S1
+    return T
 
 
 @njit(cache=True)
-def path_rows(tp, q, points, steps):
+def path_rows(tp, q, max_step):
     """Rows needed by ``integrate``'s ``path`` output."""
-    nominal = layout(tp, q, points)[7]
+    nominal = layout(tp, q)[4]
     rows = 1
     for g in range(nominal.shape[0]):
         if nominal[g] > 0.0:
-            rows += steps
+            rows += segment_steps(nominal[g], max_step)
     return rows
 
 
 @njit(cache=True)
-def evaluate(tp, q, w, yu, S1, S2, pa, pb, points, steps):
-    """One integration with seeded inputs: returns ``(Y_tip, b, Y_points, path, evals)``."""
+def evaluate(tp, q, w, yu, S1, R, points, max_step):
+    """One integration with inputs seeded by ``S1`` (first order) and second order for the
+    pairs of the first ``R`` directions, body points at the ascending arc lengths ``points``:
+    returns ``(Y_tip, b, Y_points, path, evals)``."""
     n = tp.shape[0]
     M = S1.shape[1]
-    P = S2.shape[1]
-    T = input_jets(q, w, yu, S1, S2)
-    Ypts = np.zeros((points.shape[0], state_size(n), 1 + M + P))
-    path = np.empty((path_rows(tp, q, points, steps), 1 + state_size(n)))
-    y, evals, rows = integrate(tp, q, T, points, steps, M, P, pa, pb, Ypts, path)
-    b = boundary(T, y, tp, M, P, pa, pb)
+    T = input_jets(q, w, yu, S1, R)
+    Ypts = np.zeros((points.shape[0], state_size(n), T.shape[1]))
+    path = np.empty((path_rows(tp, q, max_step), 1 + state_size(n)))
+    y, evals, rows = integrate(tp, q, T, points, max_step, M, R, Ypts, path)
+    b = boundary(T, y, tp, M, R)
     return T[y:y + state_size(n)].copy(), b, Ypts, path[:rows], evals
 
 
 @njit(cache=True)
-def _residual(tp, q, w, yu, S1, S2, pa, pb, points, steps):
+def _residual(tp, q, w, yu, S1, points, max_step):
     """Residual ``b``, ``B_u = d b / d y_u(0)``, max-norm and squared 2-norm (``inf`` on NaN)."""
-    Y, b, Ypts, path, evals = evaluate(tp, q, w, yu, S1, S2, pa, pb, points, steps)
+    _, b, _, path, evals = evaluate(tp, q, w, yu, S1, 0, points, max_step)
     r = b[:, 0].copy()
     Bu = b[:, 1:].copy()
     norm = 0.0
@@ -449,7 +472,7 @@ def _residual(tp, q, w, yu, S1, S2, pa, pb, points, steps):
 
 
 @njit(cache=True)
-def newton(tp, q, w, yu0, steps, tol, max_iter):
+def newton(tp, q, w, yu0, max_step, tol, max_iter):
     """Damped Newton shooting with the exact residual Jacobian and an Armijo backtracking line
     search on ``|b|^2``.
 
@@ -462,12 +485,9 @@ def newton(tp, q, w, yu0, steps, tol, max_iter):
     S1 = np.zeros((nq + 6 + nu, nu))
     for k in range(nu):
         S1[nq + 6 + k, k] = 1.0
-    S2 = np.zeros((nq + 6 + nu, 0))
-    pa = np.zeros(0, np.int64)
-    pb = np.zeros(0, np.int64)
     points = np.zeros(0)
     yu = yu0.copy()
-    r, Bu, norm, sq, path, evals = _residual(tp, q, w, yu, S1, S2, pa, pb, points, steps)
+    r, Bu, norm, sq, path, evals = _residual(tp, q, w, yu, S1, points, max_step)
     total = evals
     it = 0
     if not norm < np.inf:
@@ -481,8 +501,8 @@ def newton(tp, q, w, yu0, steps, tol, max_iter):
         accepted = False
         for _ in range(20):
             trial = yu + t * delta
-            r2, Bu2, norm2, sq2, path2, evals = _residual(tp, q, w, trial, S1, S2, pa, pb,
-                                                          points, steps)
+            r2, Bu2, norm2, sq2, path2, evals = _residual(tp, q, w, trial, S1, points,
+                                                          max_step)
             total += evals
             if sq2 <= (1.0 - 1e-4 * t) * sq or norm2 <= tol:
                 yu = trial

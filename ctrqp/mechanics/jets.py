@@ -1,14 +1,18 @@
 """Truncated second-order Taylor arithmetic ("jets") for the numba core.
 
 A jet is one row ``T[r]`` of a 2-D float array ``T`` with ``1 + M + P`` columns: ``T[r, 0]``
-is the value, ``T[r, 1 + k]`` the first derivative along direction ``k`` (``k < M``) and
-``T[r, 1 + M + p]`` the second derivative along the direction pair ``(pa[p], pb[p])``.
+is the value, ``T[r, 1 + k]`` the first derivative along direction ``k`` (``k < M``) and the
+last ``P`` columns the second derivatives along the direction pairs ``(a, b)`` with
+``a < R`` and ``a <= b < M``, row-major (see :func:`pair_count`): the triangle rows of the
+first ``R`` directions, so that the inner loops run over contiguous memory.
 Propagating the Cosserat right-hand side through jets is the paper's derivative propagation
 (eqs. EV and DU): the first-order parts obey eq. EV, the second-order parts eq. DU, and since
 every quantity is a jet -- segment lengths included -- the transition conditions
 (eq. transition) follow from the chain rule exactly.
 
-Routines take the array and row indices (numba array views cost an atomic reference count
+Each product is a long contiguous pass over all columns (value, first and the linear part
+of the second order) followed by the quadratic part of the second order. Routines take the
+array and row indices (numba array views cost an atomic reference count
 each, which dominated the run time), write into row ``o`` and never allocate. ``o`` must
 differ from the operand rows.
 """
@@ -21,53 +25,63 @@ from numba import njit
 
 
 @njit(cache=True)
-def jmul(T, o, a, b, M, P, pa, pb):
+def pair_count(M, R):
+    """Number of second-order pairs ``(a, b)``, ``a < R``, ``a <= b < M``."""
+    return R * M - R * (R - 1) // 2
+
+
+@njit(cache=True)
+def jmul(T, o, a, b, M, R):
     """``T[o] = T[a] * T[b]``."""
     a0 = T[a, 0]
     b0 = T[b, 0]
-    T[o, 0] = a0 * b0
-    for k in range(1, M + 1):
+    for k in range(T.shape[1]):
         T[o, k] = a0 * T[b, k] + T[a, k] * b0
-    c = 1 + M
-    for p in range(P):
-        i = 1 + pa[p]
-        j = 1 + pb[p]
-        T[o, c + p] = (a0 * T[b, c + p] + T[a, c + p] * b0 + T[a, i] * T[b, j]
-                       + T[a, j] * T[b, i])
+    T[o, 0] = a0 * b0
+    col = 1 + M
+    for i in range(R):
+        ai = T[a, 1 + i]
+        bi = T[b, 1 + i]
+        for j in range(i + 1, M + 1):
+            T[o, col] += ai * T[b, j] + bi * T[a, j]
+            col += 1
 
 
 @njit(cache=True)
-def jfma(T, o, a, b, sign, M, P, pa, pb):
+def jfma(T, o, a, b, sign, M, R):
     """``T[o] += sign * T[a] * T[b]``."""
-    a0 = T[a, 0]
-    b0 = T[b, 0]
-    T[o, 0] += sign * a0 * b0
-    for k in range(1, M + 1):
-        T[o, k] += sign * (a0 * T[b, k] + T[a, k] * b0)
-    c = 1 + M
-    for p in range(P):
-        i = 1 + pa[p]
-        j = 1 + pb[p]
-        T[o, c + p] += sign * (a0 * T[b, c + p] + T[a, c + p] * b0 + T[a, i] * T[b, j]
-                               + T[a, j] * T[b, i])
+    a0 = sign * T[a, 0]
+    b0 = sign * T[b, 0]
+    for k in range(T.shape[1]):
+        T[o, k] += a0 * T[b, k] + T[a, k] * b0
+    T[o, 0] -= a0 * T[b, 0]
+    col = 1 + M
+    for i in range(R):
+        ai = sign * T[a, 1 + i]
+        bi = sign * T[b, 1 + i]
+        for j in range(i + 1, M + 1):
+            T[o, col] += ai * T[b, j] + bi * T[a, j]
+            col += 1
 
 
 @njit(cache=True)
-def jsincos(T, so, co, a, M, P, pa, pb):
+def jsincos(T, so, co, a, M, R):
     """``T[so] = sin(T[a])``, ``T[co] = cos(T[a])``."""
     s0 = math.sin(T[a, 0])
     c0 = math.cos(T[a, 0])
-    T[so, 0] = s0
-    T[co, 0] = c0
-    for k in range(1, M + 1):
+    for k in range(T.shape[1]):
         T[so, k] = c0 * T[a, k]
         T[co, k] = -s0 * T[a, k]
-    c = 1 + M
-    for p in range(P):
-        ai = T[a, 1 + pa[p]]
-        aj = T[a, 1 + pb[p]]
-        T[so, c + p] = c0 * T[a, c + p] - s0 * ai * aj
-        T[co, c + p] = -s0 * T[a, c + p] - c0 * ai * aj
+    T[so, 0] = s0
+    T[co, 0] = c0
+    col = 1 + M
+    for i in range(R):
+        ai = T[a, 1 + i]
+        for j in range(i + 1, M + 1):
+            aij = ai * T[a, j]
+            T[so, col] -= s0 * aij
+            T[co, col] -= c0 * aij
+            col += 1
 
 
 @njit(cache=True)

@@ -74,8 +74,8 @@ class Shape:
 
     @property
     def length(self) -> float:
-        """Arc length of the backbone, ``s_e,1`` (m)."""
-        return float(self.s[-1])
+        """Arc length of the backbone, ``s_e,1 = beta_1 + l_1`` (m)."""
+        return float(self.q[1] + self.robot.tubes[0].length)
 
     @classmethod
     def from_path(cls, robot: Robot, q: np.ndarray, wrench: np.ndarray, path: np.ndarray,

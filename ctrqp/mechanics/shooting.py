@@ -61,7 +61,7 @@ def initial_guess(robot, guess) -> np.ndarray:
 
 def _newton(robot, q, w, yu):
     try:
-        return core.newton(robot._params, q, w, yu, robot.steps, TOLERANCE, MAX_ITER)
+        return core.newton(robot._params, q, w, yu, robot.max_step, TOLERANCE, MAX_ITER)
     except Exception:  # singular B_u inside numba's LAPACK call
         return None
 
@@ -104,20 +104,17 @@ def _continuation(robot, q, w, yu):
             dlam *= 0.5
             if dlam < 1.0 / 1024:
                 return None
-    return res[:5] + (evals, True)
+    return (*res[:5], evals, True)
 
 
 def _scipy_root(robot, q, w, yu):
-    tp, steps = robot._params, robot.steps
+    tp, max_step = robot._params, robot.max_step
     nu, nq = robot.n + 2, robot.dof
     S1 = np.zeros((nq + 6 + nu, nu))
     S1[nq + 6:, :] = np.eye(nu)
-    S2 = np.zeros((nq + 6 + nu, 0))
-    empty_i = np.zeros(0, np.int64)
 
     def fun(y):
-        r, Bu, norm, _, _, _ = core._residual(tp, q, w, y, S1, S2, empty_i, empty_i, np.zeros(0),
-                                           steps)
+        r, Bu, norm, _, _, _ = core._residual(tp, q, w, y, S1, np.zeros(0), max_step)
         if not np.isfinite(norm):
             return np.full(nu, 1e6), np.eye(nu)
         return r, Bu
