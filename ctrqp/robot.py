@@ -27,6 +27,11 @@ if TYPE_CHECKING:
 DEFAULT_MAX_STEP = 0.003
 """Default RK4 step bound (m); see the accuracy study in the README."""
 
+ENDS_TOLERANCE = 1e-12
+"""Round-off (m) by which an inner tube may end before the next outer one and still count as
+ending with it (``beta_i = s_e,i - l_i`` is not exact in floating point); the core then
+treats the two ends as equal."""
+
 
 @dataclass(frozen=True)
 class Tube:
@@ -67,6 +72,13 @@ class Tube:
         if self.curvature < 0:
             raise RobotDefinitionError(
                 f"curvature must be >= 0 (the bending plane is set by alpha), got {self.curvature}")
+        with np.errstate(over="ignore"):
+            derived = [float(np.float64(self.outer_diameter) ** 4 * self.youngs_modulus),
+                       float(np.float64(self.outer_diameter) ** 4 * self.shear_modulus)]
+        if not all(math.isfinite(v) for v in derived):
+            raise RobotDefinitionError(
+                f"bending/torsional stiffness overflow for outer diameter "
+                f"{self.outer_diameter} and moduli {self.youngs_modulus}, {self.shear_modulus}")
         if self.gamma_min < 0 or not self.gamma_min < self.gamma_max:
             raise RobotDefinitionError(
                 f"joint limits need 0 <= gamma_min < gamma_max, got [{self.gamma_min}, "
@@ -183,7 +195,7 @@ class Robot:
             raise ConfigurationError(
                 f"tube {self.n} ends at s = {ends[-1]:.6g} m <= 0: nothing is exposed")
         for i in range(self.n - 1):
-            if ends[i] < ends[i + 1]:
+            if ends[i] < ends[i + 1] - ENDS_TOLERANCE:
                 raise ConfigurationError(
                     f"tube ends out of order: tube {i + 1} ends at {ends[i]:.6g} m before "
                     f"tube {i + 2} at {ends[i + 1]:.6g} m (inner tubes must extend further)")

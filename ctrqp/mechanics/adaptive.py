@@ -25,7 +25,7 @@ def _rhs_flat(T, yflat, y, d, g, tp, present, curved, M, R, wk):
     for r in range(NS):
         for k in range(NC):
             T[y + r, k] = yflat[r * NC + k]
-    core.rhs(T, y, d, g, tp, present, curved, M, R, wk)
+    core.evaluate_rhs(T, y, d, g, tp, present, curved, M, R, wk)
     out = np.empty(NS * NC)
     for r in range(NS):
         for k in range(NC):

@@ -24,6 +24,8 @@ of the configuration in which that order holds (always finite).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -64,6 +66,8 @@ def layout(tp, q):
         else:
             clipped[i] = True
         val[nb] = beta + tp[i, 4]
+        if i > 0:  # an outer tube never ends after an inner one (validated up to round-off)
+            val[nb] = min(val[nb], q[2 * i - 1] + tp[i - 1, 4])
         dep[nb] = i
         kind[nb] = 2
         nb += 1
@@ -211,6 +215,139 @@ def rhs(T, y, d, g, tp, present, curved, M, R, wk):
 
 
 @njit(cache=True)
+def rhs_first_order(T, y, d, g, tp, present, curved, M, wk):
+    """:func:`rhs` for jets without second order (``R = 0``), fused by hand: the values as
+    scalars, then one pass per direction with the linearised right-hand side (eq. EV).
+
+    It computes exactly what :func:`rhs` does (checked by the tests) 2-4x faster, because
+    the generic jet routines pay a loop per operation; the shooting Newton iterations and the
+    first-order pass of the Jacobian run on it.
+    """
+    n = tp.shape[0]
+    lj = 3 * n + 8
+    iF = 2 * n
+    iuz = ITH + n - 1
+    im = iuz + n
+    uiy_row = wk + 10 + 2 * n  # per-tube u_iy values in column 0
+    K = 0.0
+    for i in range(n):
+        if present[g, i]:
+            K += tp[i, 0]
+    invK = 1.0 / K
+    L = T[lj, 0]
+    mx = T[y + im, 0]
+    my = T[y + im + 1, 0]
+    uz1 = T[y + iuz, 0]
+    ux = invK * mx
+    uy = invK * my
+    if curved[g, 0]:
+        ux += tp[0, 0] * tp[0, 2] * invK
+    for i in range(1, n):
+        if curved[g, i]:
+            th = T[y + ITH + i - 1, 0]
+            si = math.sin(th)
+            ci = math.cos(th)
+            T[wk + 8 + 2 * i, 0] = si
+            T[wk + 9 + 2 * i, 0] = ci
+            w = tp[i, 0] * tp[i, 2] * invK
+            ux += w * ci
+            uy += w * si
+    mz = 0.0
+    for i in range(n):
+        if present[g, i]:
+            mz += tp[i, 1] * T[y + iuz + i, 0]
+    for i in range(n):
+        if curved[g, i]:
+            if i == 0:
+                uiy = uy
+            else:
+                uiy = T[wk + 9 + 2 * i, 0] * uy - T[wk + 8 + 2 * i, 0] * ux
+            T[uiy_row + i, 0] = uiy
+            T[d + iuz + i, 0] = -tp[i, 2] * tp[i, 0] / tp[i, 1] * L * uiy
+        else:
+            T[d + iuz + i, 0] = 0.0
+    for i in range(1, n):
+        T[d + ITH + i - 1, 0] = L * (T[y + iuz + i, 0] - uz1) if present[g, i] else 0.0
+    uxL = L * ux
+    uyL = L * uy
+    uzL = L * uz1
+    rtfx = 0.0
+    rtfy = 0.0
+    for r in range(3):
+        R0 = T[y + 3 * r, 0]
+        R1 = T[y + 3 * r + 1, 0]
+        R2 = T[y + 3 * r + 2, 0]
+        T[d + 3 * r, 0] = R1 * uzL - R2 * uyL
+        T[d + 3 * r + 1, 0] = R2 * uxL - R0 * uzL
+        T[d + 3 * r + 2, 0] = R0 * uyL - R1 * uxL
+        T[d + IP + r, 0] = L * R2
+        rtfx += R0 * T[iF + r, 0]
+        rtfy += R1 * T[iF + r, 0]
+    T[d + im, 0] = uzL * my - uyL * mz + L * rtfy
+    T[d + im + 1, 0] = uxL * mz - uzL * mx - L * rtfx
+    for k in range(1, M + 1):
+        Lk = T[lj, k]
+        mxk = T[y + im, k]
+        myk = T[y + im + 1, k]
+        uz1k = T[y + iuz, k]
+        uxk = invK * mxk
+        uyk = invK * myk
+        for i in range(1, n):
+            if curved[g, i]:
+                thk = T[y + ITH + i - 1, k]
+                w = tp[i, 0] * tp[i, 2] * invK
+                uxk -= w * T[wk + 8 + 2 * i, 0] * thk
+                uyk += w * T[wk + 9 + 2 * i, 0] * thk
+        mzk = 0.0
+        for i in range(n):
+            if present[g, i]:
+                mzk += tp[i, 1] * T[y + iuz + i, k]
+        for i in range(n):
+            if curved[g, i]:
+                if i == 0:
+                    uiyk = uyk
+                else:
+                    si = T[wk + 8 + 2 * i, 0]
+                    ci = T[wk + 9 + 2 * i, 0]
+                    thk = T[y + ITH + i - 1, k]
+                    uiyk = -si * thk * uy + ci * uyk - ci * thk * ux - si * uxk
+                T[d + iuz + i, k] = -tp[i, 2] * tp[i, 0] / tp[i, 1] * (
+                    Lk * T[uiy_row + i, 0] + L * uiyk)
+            else:
+                T[d + iuz + i, k] = 0.0
+        for i in range(1, n):
+            if present[g, i]:
+                T[d + ITH + i - 1, k] = (Lk * (T[y + iuz + i, 0] - uz1)
+                                         + L * (T[y + iuz + i, k] - uz1k))
+            else:
+                T[d + ITH + i - 1, k] = 0.0
+        uxLk = Lk * ux + L * uxk
+        uyLk = Lk * uy + L * uyk
+        uzLk = Lk * uz1 + L * uz1k
+        rtfxk = 0.0
+        rtfyk = 0.0
+        for r in range(3):
+            R0 = T[y + 3 * r, 0]
+            R1 = T[y + 3 * r + 1, 0]
+            R2 = T[y + 3 * r + 2, 0]
+            R0k = T[y + 3 * r, k]
+            R1k = T[y + 3 * r + 1, k]
+            R2k = T[y + 3 * r + 2, k]
+            T[d + 3 * r, k] = R1k * uzL + R1 * uzLk - R2k * uyL - R2 * uyLk
+            T[d + 3 * r + 1, k] = R2k * uxL + R2 * uxLk - R0k * uzL - R0 * uzLk
+            T[d + 3 * r + 2, k] = R0k * uyL + R0 * uyLk - R1k * uxL - R1 * uxLk
+            T[d + IP + r, k] = Lk * R2 + L * R2k
+            Fr = T[iF + r, 0]
+            Frk = T[iF + r, k]
+            rtfxk += R0k * Fr + R0 * Frk
+            rtfyk += R1k * Fr + R1 * Frk
+        T[d + im, k] = (uzLk * my + uzL * myk - uyLk * mz - uyL * mzk + Lk * rtfy
+                        + L * rtfyk)
+        T[d + im + 1, k] = (uxLk * mz + uxL * mzk - uzLk * mx - uzL * mxk - Lk * rtfx
+                            - L * rtfxk)
+
+
+@njit(cache=True)
 def initial_state(T, y, n, M, R, wk):
     """Initial conditions (eq. initial_cond) from the input jets at rows 0.. of ``T``."""
     NC = T.shape[1]
@@ -279,6 +416,15 @@ def segment_steps(length, max_step):
 
 
 @njit(cache=True)
+def evaluate_rhs(T, y, d, g, tp, present, curved, M, R, wk):
+    """The right-hand side in jets: the fused first-order version when ``R == 0``."""
+    if R == 0:
+        rhs_first_order(T, y, d, g, tp, present, curved, M, wk)
+    else:
+        rhs(T, y, d, g, tp, present, curved, M, R, wk)
+
+
+@njit(cache=True)
 def rk4_step(T, y, out, h, g, tp, present, curved, M, R, stages):
     """One RK4 step of size ``h`` (in the normalised parameter) from rows ``y`` into rows
     ``out`` (may equal ``y``); ``stages`` is the first of the 5 state blocks of scratch
@@ -291,19 +437,19 @@ def rk4_step(T, y, out, h, g, tp, present, curved, M, R, stages):
     k3 = k2 + NS
     k4 = k3 + NS
     wk = k4 + NS
-    rhs(T, y, k1, g, tp, present, curved, M, R, wk)
+    evaluate_rhs(T, y, k1, g, tp, present, curved, M, R, wk)
     for r in range(NS):
         for k in range(NC):
             T[yt + r, k] = T[y + r, k] + 0.5 * h * T[k1 + r, k]
-    rhs(T, yt, k2, g, tp, present, curved, M, R, wk)
+    evaluate_rhs(T, yt, k2, g, tp, present, curved, M, R, wk)
     for r in range(NS):
         for k in range(NC):
             T[yt + r, k] = T[y + r, k] + 0.5 * h * T[k2 + r, k]
-    rhs(T, yt, k3, g, tp, present, curved, M, R, wk)
+    evaluate_rhs(T, yt, k3, g, tp, present, curved, M, R, wk)
     for r in range(NS):
         for k in range(NC):
             T[yt + r, k] = T[y + r, k] + h * T[k3 + r, k]
-    rhs(T, yt, k4, g, tp, present, curved, M, R, wk)
+    evaluate_rhs(T, yt, k4, g, tp, present, curved, M, R, wk)
     h6 = h / 6.0
     for r in range(NS):
         for k in range(NC):
@@ -370,7 +516,7 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
 @njit(cache=True)
 def work_rows(n):
     """Rows of the jet array ``T`` used by :func:`integrate`."""
-    return 3 * n + 8 + 1 + 7 * state_size(n) + 10 + 2 * n
+    return 3 * n + 8 + 1 + 7 * state_size(n) + 10 + 3 * n
 
 
 @njit(cache=True)
@@ -472,7 +618,7 @@ def _residual(tp, q, w, yu, S1, points, max_step):
 
 
 @njit(cache=True)
-def newton(tp, q, w, yu0, max_step, tol, max_iter):
+def newton(tp, q, w, yu0, max_step, tol, max_iter, max_halvings):
     """Damped Newton shooting with the exact residual Jacobian and an Armijo backtracking line
     search on ``|b|^2``.
 
@@ -499,7 +645,7 @@ def newton(tp, q, w, yu0, max_step, tol, max_iter):
             return yu, norm, it, Bu, path, total, False
         t = 1.0
         accepted = False
-        for _ in range(20):
+        for _ in range(max_halvings + 1):
             trial = yu + t * delta
             r2, Bu2, norm2, sq2, path2, evals = _residual(tp, q, w, trial, S1, points,
                                                           max_step)

@@ -34,12 +34,11 @@ class Shape:
     iterations, rhs_evaluations:
         Newton iterations and right-hand-side evaluations spent by the solve.
     bc_jacobian:
-        ``B_u = d b / d y_u(0)`` at the solution (scaled residual, eq. IVP_db).
-    bc_condition:
-        2-norm condition number of ``B_u``: large values mean the solution is close to a
-        bifurcation (elastic instability / snapping), where equilibria merge.
+        ``B_u = d b / d y_u(0)`` at the solution (scaled residual, eq. IVP_db); see
+        :attr:`bc_condition`.
     method:
-        How the solve converged: ``"newton"``, ``"continuation"`` or ``"scipy-root"``.
+        How the solve converged: ``"newton"``, ``"continuation"``, ``"restarts"`` or
+        ``"scipy-root"`` (see :mod:`ctrqp.mechanics.shooting`).
     """
 
     robot: Robot
@@ -56,8 +55,13 @@ class Shape:
     iterations: int
     rhs_evaluations: int
     bc_jacobian: np.ndarray
-    bc_condition: float
     method: str
+
+    @property
+    def bc_condition(self) -> float:
+        """2-norm condition number of ``B_u``: large values mean the solution is close to a
+        bifurcation (elastic instability / snapping), where equilibria merge."""
+        return float(np.linalg.cond(self.bc_jacobian))
 
     @property
     def tip(self) -> np.ndarray:

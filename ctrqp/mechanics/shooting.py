@@ -5,11 +5,15 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
 
 1. damped Newton with the exact residual Jacobian ``B_u`` (first-order jets) and a
    backtracking line search, from ``guess`` (a previous :class:`Shape` or ``y_u0``: the
-   warm start follows the equilibrium branch it is given) or, cold, from ``y_u0 = 0``
-   (untwisted tubes, zero base moment -- deterministic);
-2. load continuation: solve unloaded from the same start, then ramp the wrench with
-   adaptive increments, each predicted from global equilibrium (``m(0) = L + p_tip x F``);
-3. SciPy ``root(method="hybr")`` with the exact Jacobian from the best iterate.
+   warm start follows the equilibrium branch it is given) or, cold and unloaded, from
+   ``y_u0 = 0`` (untwisted tubes, zero base moment -- deterministic);
+2. load continuation (first for a cold loaded solve): solve unloaded from the same start,
+   then apply the wrench in adaptive increments, each predicted from global equilibrium
+   (``m(0) = L + p_tip x F``) and corrected by Newton;
+3. under load, Newton from a deterministic sweep of base torsions around the predicted
+   start: the branch followed from the unloaded shape can end at a fold (snap-through)
+   before the full load while another equilibrium exists;
+4. SciPy ``root(method="hybr")`` with the exact Jacobian.
 
 If none converges, :class:`~ctrqp.errors.ConvergenceError` carries the best residual. A NaN
 residual is never taken as converged.
@@ -30,6 +34,11 @@ TOLERANCE = 1e-10
 """Convergence threshold on the max-norm of the scaled boundary residual (1/m)."""
 
 MAX_ITER = 30
+"""Newton iterations of a direct solve (line search: up to 20 halvings)."""
+
+STEP_ITER = 10
+"""Newton iterations of one continuation increment (line search: up to 6 halvings): an
+increment that needs more is halved instead."""
 
 
 def check_wrench(wrench: Sequence[float] | np.ndarray | None) -> np.ndarray:
@@ -59,9 +68,10 @@ def initial_guess(robot, guess) -> np.ndarray:
     return arr
 
 
-def _newton(robot, q, w, yu):
+def _newton(robot, q, w, yu, max_iter=MAX_ITER, max_halvings=20):
     try:
-        return core.newton(robot._params, q, w, yu, robot.max_step, TOLERANCE, MAX_ITER)
+        return core.newton(robot._params, q, w, yu, robot.max_step, TOLERANCE, max_iter,
+                           max_halvings)
     except Exception:  # singular B_u inside numba's LAPACK call
         return None
 
@@ -95,7 +105,8 @@ def _continuation(robot, q, w, yu):
     while lam < 1.0:
         target = min(1.0, lam + dlam)
         trial = _newton(robot, q, target * w,
-                        _equilibrium_guess(robot, q, target * w, res[0], res[4][-1, 10:13]))
+                        _equilibrium_guess(robot, q, target * w, res[0], res[4][-1, 10:13]),
+                        STEP_ITER, 6)
         if trial is not None and trial[6]:
             evals += trial[5]
             lam, res = target, trial
@@ -105,6 +116,34 @@ def _continuation(robot, q, w, yu):
             if dlam < 1.0 / 1024:
                 return None
     return (*res[:5], evals, True)
+
+
+RESTART_TORSION = (-2.0, 2.0, -4.0, 4.0, -6.0, 6.0, -8.0, 8.0, -10.0, 10.0)
+"""Offsets (1/m) of ``u_1z(0)`` tried by :func:`_restarts`, smallest first."""
+
+
+def _restarts(robot, q, w, yu):
+    """Newton from a deterministic sweep around the equilibrium-predicted ``y_u(0)``.
+
+    Under load the branch followed from the unloaded solution can end at a fold before the
+    full load while another equilibrium exists, typically one where the long transmission of
+    tube 1 stores a large twist. The sweep offsets ``u_1z(0)`` (``RESTART_TORSION``) and flips
+    the signs of the predicted base bending moment.
+    """
+    base = _newton(robot, q, np.zeros(6), yu)
+    start = yu if base is None or not base[6] else _equilibrium_guess(
+        robot, q, w, base[0], base[4][-1, 10:13])
+    n = robot.n
+    for du in RESTART_TORSION:
+        for sx, sy in ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)):
+            trial = start.copy()
+            trial[0] += du
+            trial[n] *= sx
+            trial[n + 1] *= sy
+            res = _newton(robot, q, w, trial, STEP_ITER, 8)
+            if res is not None and res[6]:
+                return res
+    return None
 
 
 def _scipy_root(robot, q, w, yu):
@@ -132,14 +171,20 @@ def solve_shape(robot, q, wrench=None, *, guess=None) -> Shape:
     q = robot.check_q(q)
     w = check_wrench(wrench)
     yu = initial_guess(robot, guess)
+    loaded = bool(np.any(w != 0.0))
     best = np.inf
+    res = None
     method = "newton"
-    res = _newton(robot, q, w, yu)
-    if res is not None:
-        best = min(best, res[1])
-    if res is None or not res[6]:
+    if guess is not None or not loaded:
+        res = _newton(robot, q, w, yu)
+        if res is not None:
+            best = res[1]
+    if (res is None or not res[6]) and loaded:
         method = "continuation"
-        res = _continuation(robot, q, w, yu) if np.any(w != 0.0) else None
+        res = _continuation(robot, q, w, yu)
+    if (res is None or not res[6]) and loaded:
+        method = "restarts"
+        res = _restarts(robot, q, w, yu)
     if res is None or not res[6]:
         method = "scipy-root"
         res = _scipy_root(robot, q, w, yu)
@@ -147,10 +192,9 @@ def solve_shape(robot, q, wrench=None, *, guess=None) -> Shape:
         raise ConvergenceError(
             f"shooting did not converge for q = {np.array2string(q, precision=6)}, wrench = "
             f"{np.array2string(w, precision=6)}: best scaled boundary residual {best:.3g} 1/m "
-            f"(tolerance {TOLERANCE:g}) after Newton, load continuation and SciPy root",
+            f"(tolerance {TOLERANCE:g}) after Newton, load continuation, restarts and SciPy root",
             residual=best, q=q, wrench=w)
     yu, residual, iterations, Bu, path, evals, _ = res
     return Shape.from_path(robot, q, w, path, y_u0=yu, residual=float(residual),
                            iterations=int(iterations), rhs_evaluations=int(evals),
-                           bc_jacobian=Bu, bc_condition=float(np.linalg.cond(Bu)),
-                           method=method)
+                           bc_jacobian=Bu, method=method)

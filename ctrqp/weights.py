@@ -1,0 +1,105 @@
+"""Adaptive joint-limit weights of the paper's Section IV-A (eq. primary_cost).
+
+The weight matrix ``W(q) = diag([1, w_1, 1, w_2, ..., 1, w_n])`` leaves the rotations
+``alpha_i`` unweighted and penalises the translation ``beta_i`` of tube ``i`` through
+
+    w_i = 1 + | (g_max - g_min)^2 (g - g_bar) / (2 (g_max - g)^2 (g - g_min)^2) |,
+
+evaluated on the exposed length ``g = gamma_i`` of tube ``i`` (``gamma_i = s_e,i - s_e,i+1``,
+``gamma_n = s_e,n``, ``s_e,i = beta_i + l_i``) with ``g_bar = (g_min + g_max) / 2``. It is 1 at
+the middle of the range and grows without bound at either limit.
+
+Only the diagonal is returned (a vector of length ``2 n``, the ``q`` order); build the
+matrix with ``np.diag`` where one is needed. ``W^-1/2`` is ``1 / sqrt(w)`` element-wise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ctrqp.errors import ConfigurationError, RobotDefinitionError
+
+__all__ = ["joint_limit_weights", "joint_limit_weights_derivative"]
+
+
+def _exposed_and_limits(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Validated ``q``, exposed lengths and finite limits; raises on a gamma at/over a limit."""
+    arr = robot.check_q(q)
+    gamma = robot.exposed_lengths(arr, check=False)
+    lo, hi = robot.gamma_limits
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    for i in range(robot.n):
+        if not (np.isfinite(lo[i]) and np.isfinite(hi[i])):
+            raise RobotDefinitionError(
+                f"tube {i + 1} has joint limits [{lo[i]:.6g}, {hi[i]:.6g}] m: the adaptive "
+                "joint-limit weight (Section IV-A) needs finite gamma_min and gamma_max")
+        if not lo[i] < gamma[i] < hi[i]:
+            raise ConfigurationError(
+                f"tube {i + 1}: exposed length gamma_{i + 1} = {gamma[i]:.9g} m is not strictly "
+                f"inside its limits ({lo[i]:.6g}, {hi[i]:.6g}) m; the joint-limit weight w_"
+                f"{i + 1} is infinite there")
+    return arr, gamma, lo, hi
+
+
+def _weights_and_slopes(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(q, w, dw/dgamma)`` for the n tubes, all finite (raises otherwise)."""
+    arr, g, lo, hi = _exposed_and_limits(robot, q)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
+        a = hi - g  # distance to the upper limit (> 0)
+        b = g - lo  # distance to the lower limit (> 0)
+        k = 0.5 * (hi - lo) ** 2
+        d = g - 0.5 * (lo + hi)  # g - g_bar
+        inv = 1.0 / (a * a * b * b)
+        f = k * d * inv
+        # f'(g) = k / (a^2 b^2) [1 + 4 (g - g_bar)^2 / (a b)] > 0, so |f|' = sign(g - g_bar) f'
+        fprime = k * inv * (1.0 + 4.0 * d * d / (a * b))
+        w = 1.0 + np.abs(f)
+        # the kink of |f| at g = g_bar: slope 0 there (to rounding of g_bar itself)
+        at_kink = np.abs(d) <= 8.0 * np.finfo(np.float64).eps * np.maximum(np.abs(lo), np.abs(hi))
+        slope = np.where(at_kink, 0.0, np.sign(d) * fprime)
+    for i in range(robot.n):
+        if not (np.isfinite(w[i]) and np.isfinite(slope[i])):
+            raise ConfigurationError(
+                f"tube {i + 1}: exposed length gamma_{i + 1} = {g[i]:.17g} m is numerically at "
+                f"its limits ({lo[i]:.6g}, {hi[i]:.6g}) m: the joint-limit weight overflows")
+    return arr, w, slope
+
+
+def joint_limit_weights(robot, q: Sequence[float] | np.ndarray) -> np.ndarray:
+    """Diagonal of the adaptive joint-limit weight ``W(q)`` of Section IV-A, shape ``(2 n,)``.
+
+    Entries at the ``alpha_i`` positions are 1; the entry at ``beta_i`` is ``w_i`` evaluated on
+    the exposed length ``gamma_i``. Raises :class:`ConfigurationError` for an invalid ``q``
+    or when some ``gamma_i`` is not strictly inside ``(gamma_min, gamma_max)`` (the weight
+    would be infinite), and :class:`RobotDefinitionError` for a tube without finite limits.
+    The result is always finite and ``>= 1``.
+    """
+    _, w, _ = _weights_and_slopes(robot, q)
+    diag = np.ones(robot.dof)
+    diag[1::2] = w
+    return diag
+
+
+def joint_limit_weights_derivative(robot, q: Sequence[float] | np.ndarray) -> np.ndarray:
+    """``dW[i, k] = d W_ii / d q_k`` of :func:`joint_limit_weights`, shape ``(2 n, 2 n)``.
+
+    Analytic: ``gamma_i = beta_i + l_i - beta_{i+1} - l_{i+1}`` (``gamma_n = beta_n + l_n``),
+    so row ``2 i + 1`` (the weight of ``beta_i``, 0-based ``i``) holds ``dw_i/dgamma_i`` at
+    column ``2 i + 1`` and ``-dw_i/dgamma_i`` at column ``2 i + 3``; the alpha rows and
+    columns are zero. ``w_i`` has a kink at the middle ``gamma_i = g_bar`` (the absolute
+    value); there (to within the rounding of ``g_bar``) the derivative is taken as 0, the mean
+    of its two one-sided values.
+    Raises like :func:`joint_limit_weights`.
+    """
+    _, _, slope = _weights_and_slopes(robot, q)
+    n = robot.n
+    dW = np.zeros((robot.dof, robot.dof))
+    for i in range(n):
+        r = 2 * i + 1
+        dW[r, r] = slope[i]
+        if i + 1 < n:
+            dW[r, r + 2] = -slope[i]
+    return dW
