@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from ctrqp import finite_difference as fd
 from ctrqp.derivatives import kinematics_at
+from ctrqp.errors import ConfigurationError, ConvergenceError
 from ctrqp.mechanics.adaptive import evaluate_adaptive
 from ctrqp.robot import DEFAULT_MAX_STEP, paper_robot
 
@@ -146,67 +147,85 @@ HESSIAN_COLUMNS = (
 
 
 def _hessian_case(args):
-    q, w, columns, with_reference = args
-    base = paper_robot().solve(q, w)
-    out = {}
-    reference = None
-    if with_reference:
-        fine = kinematics_at(paper_robot(max_step=2.5e-4).solve(q, w, guess=base), hessians=True)
-        reference = (fine.dJ, fine.dC)
+    q, columns = args
+    robot = paper_robot()
+    try:
+        base = robot.solve(q)
+        neighbour = robot.solve(q + NEIGHBOUR, guess=base)
+    except (ConfigurationError, ConvergenceError):
+        return None
+    # the Hessian set of one control step: FK warm-started from the neighbour, then J, C, dJ, dC
+    t = time.perf_counter()
+    shape = robot.solve(q, guess=neighbour)
+    t_fk = time.perf_counter() - t
+    kin = kinematics_at(shape, hessians=True)
+    t_set = time.perf_counter() - t
+    out = {"set": (t_fk, t_set, kin.rhs_evaluations + shape.rhs_evaluations)}
+    if not columns:
+        return out
+    fine = kinematics_at(paper_robot(max_step=2.5e-4).solve(q, guess=base), hessians=True)
     for label, method, integrator, setting in columns:
-        robot = paper_robot(max_step=setting if integrator == "rk4" else DEFAULT_MAX_STEP)
-        shape = robot.solve(q, w, guess=base)
+        col_robot = paper_robot(max_step=setting if integrator == "rk4" else DEFAULT_MAX_STEP)
+        col_shape = col_robot.solve(q, guess=base)
         if method == "dp":
-            t, kin = _timed(lambda s=shape: kinematics_at(s, hessians=True))
-            dJ, dC, evals = kin.dJ, kin.dC, kin.rhs_evaluations
+            t, res = _timed(lambda s=col_shape: kinematics_at(s, hessians=True))
+            dJ, dC, evals = res.dJ, res.dC, res.rhs_evaluations
         else:
-            t, res = _timed(lambda s=shape, i=integrator, r=setting: fd.paper_hessians(
+            t, res = _timed(lambda s=col_shape, i=integrator, r=setting: fd.paper_hessians(
                 s, h=1e-6 if i == "rk4" else 1e-5, integrator=i, rtol=r),
                 repeat=3 if integrator == "rk4" else 1)
             _, _, dJ, dC, evals = res
-        err = np.nan
-        if reference is not None:
-            err = max(np.abs(dJ - reference[0]).max() / np.abs(reference[0]).max(),
-                      np.abs(dC - reference[1]).max() / np.abs(reference[1]).max())
+        err = max(np.abs(dJ - fine.dJ).max() / np.abs(fine.dJ).max(),
+                  np.abs(dC - fine.dC).max() / np.abs(fine.dC).max())
         out[label] = (t, evals, err)
     return out
 
 
-def hessian(samples: int = 200, seed: int = 0, json_path: str | None = None,
+def hessian(samples: int = 1000, seed: int = 0, json_path: str | None = None,
             quiet: bool = False, workers: int = 2, subset: int = 50) -> dict:
     """The paper's Table 3: Hessian set (J, C, dJ, dC) by derivative propagation (DP) and by
     the paper's finite-difference baseline (FD), per integrator setting, side by side.
 
-    All ``samples`` configurations run the fixed-step columns; the SciPy columns and the
-    error against the tight reference (DP with RK4 at 0.25 mm) run on the first ``subset``.
-    The total wall time uses ``workers`` processes.
+    Every one of the ``samples`` random valid configurations (unloaded, as in the paper) times
+    the full Hessian set of a control step at the default grid -- FK warm-started from a
+    neighbouring configuration plus J, C, dJ, dC. The first ``subset`` of them also run every
+    column (derivatives at a solved shape, best of 3, SciPy columns once) and the error against
+    a tight reference (DP with RK4 at 0.25 mm, computed outside the timed region). The wall
+    time is for ``workers`` processes.
     """
-    cases = sample_configurations(samples, seed, loaded=False)
-    rk4 = tuple(c for c in HESSIAN_COLUMNS if c[2] == "rk4")
-    jobs = [(q, w, HESSIAN_COLUMNS if k < subset else rk4, k < subset)
-            for k, (q, w) in enumerate(cases)]
+    robot = paper_robot()
+    rng = np.random.default_rng(seed)
+    qs = [robot.random_q(rng) for _ in range(samples)]
+    jobs = [(q, HESSIAN_COLUMNS if k < subset else ()) for k, q in enumerate(qs)]
     t0 = time.perf_counter()
-    rows = _run(_hessian_case, jobs, workers, quiet, "bench hessian")
+    rows = [r for r in _run(_hessian_case, jobs, workers, quiet, "bench hessian") if r]
     wall = time.perf_counter() - t0
-    result = {"samples": samples, "seed": seed, "subset": min(subset, samples),
-              "workers": workers, "wall_s": wall, "columns": {}}
+    t_fk, t_set, ev_set = (np.array(v, dtype=float) for v in zip(*[r["set"] for r in rows],
+                                                                 strict=True))
+    result = {"samples": samples, "solved": len(rows), "seed": seed,
+              "subset": min(subset, len(rows)), "workers": workers, "wall_s": wall,
+              "hessian_set_ms": _stats(t_set * 1e3), "fk_warm_ms": _stats(t_fk * 1e3),
+              "hessian_set_rhs_evaluations": _stats(ev_set), "columns": {}}
     for label, method, integrator, setting in HESSIAN_COLUMNS:
         vals = [r[label] for r in rows if label in r]
         t, ev, err = (np.array(v, dtype=float) for v in zip(*vals, strict=True))
         result["columns"][label] = {
             "method": method, "integrator": integrator, "setting": setting,
             "configurations": len(vals), "time_ms": _stats(t * 1e3),
-            "rhs_evaluations": _stats(ev),
-            "max_rel_error": float(np.nanmax(err)) if np.any(np.isfinite(err)) else None}
+            "rhs_evaluations": _stats(ev), "max_rel_error": float(err.max())}
     for step in ("6mm", "3mm", "1.5mm"):
         dp = result["columns"][f"DP rk4 {step}"]["time_ms"]["median"]
         fdm = result["columns"][f"FD rk4 {step}"]["time_ms"]["median"]
         result[f"ratio_dp_fd_{step}"] = dp / fdm
     cols = result["columns"]
     width = 14
-    lines = [f"ctrqp bench hessian: {samples} random configurations (seed {seed}), "
-             f"{workers} worker(s), wall {wall:.1f} s; SciPy columns and errors on "
-             f"{result['subset']} of them; times single thread per configuration",
+    hs = result["hessian_set_ms"]
+    lines = [f"ctrqp bench hessian: {len(rows)} random configurations (seed {seed}), "
+             f"{workers} worker(s), wall {wall:.1f} s",
+             f"Hessian set per control step (FK warm + J + C + dJ + dC, default grid, single "
+             f"thread): median {hs['median']:.3g} ms, p10 {hs['p10']:.3g}, p90 {hs['p90']:.3g}"
+             f" (FK part median {result['fk_warm_ms']['median']:.3g} ms)",
+             f"Table 3 (derivatives at a solved shape) on {result['subset']} configurations:",
              f"{'':28}" + "".join(f"{c[0]:>{width}}" for c in HESSIAN_COLUMNS),
              f"{'median time (ms)':28}" + "".join(
                  f"{cols[c[0]]['time_ms']['median']:>{width}.3g}" for c in HESSIAN_COLUMNS),
