@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ctrqp.errors import ConfigurationError
 from ctrqp.mechanics import core
@@ -92,29 +93,44 @@ def check_points(shape: Shape, points: Sequence[float] | None) -> np.ndarray:
     return np.minimum(arr, tip)
 
 
-def _vee(A: np.ndarray) -> np.ndarray:
-    """``(A)^vee`` of the skew part of 3 x 3 matrices on the last two axes."""
-    return 0.5 * np.stack([A[..., 2, 1] - A[..., 1, 2], A[..., 0, 2] - A[..., 2, 0],
-                           A[..., 1, 0] - A[..., 0, 1]], axis=-1)
+@njit(cache=True)
+def _omega(Y, ca, Yb, cb):
+    """``vee(skew(R_a R_b^T))`` with ``R_a`` from column ``ca`` of ``Y`` and ``R_b`` from
+    column ``cb`` of ``Yb`` (row-major rotation in rows 0..8)."""
+    out = np.empty(3)
+    A = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += Y[3 * i + k, ca] * Yb[3 * j + k, cb]
+            A[i, j] = acc
+    out[0] = 0.5 * (A[2, 1] - A[1, 2])
+    out[1] = 0.5 * (A[0, 2] - A[2, 0])
+    out[2] = 0.5 * (A[1, 0] - A[0, 1])
+    return out
 
 
-def _split(Y: np.ndarray):
-    """Rotation and position parts of state jets ``Y`` (..., NS, K) as (..., K, 3, 3) and
-    (..., K, 3)."""
-    R = np.moveaxis(Y[..., 0:9, :], -1, -2).reshape(*Y.shape[:-2], Y.shape[-1], 3, 3)
-    p = np.moveaxis(Y[..., 9:12, :], -1, -2)
-    return R, p
-
-
-def first_order_twists(Y0: np.ndarray, Yd: np.ndarray):
+@njit(cache=True)
+def first_order_twists(Y0, Yd):
     """Spatial twists ``[v, omega]`` (6 x K) and position derivatives (3 x K) of the first
-    derivatives ``Yd`` (NS x K) of a state ``Y0`` (NS,)."""
-    R = Y0[0:9].reshape(3, 3)
+    derivatives ``Yd`` (NS x K) of a state ``Y0`` (NS,): ``omega = (R_k R^T)^vee``,
+    ``v = p_k - omega x p``."""
+    K = Yd.shape[1]
+    Y0c = np.empty((Y0.shape[0], 1))
+    Y0c[:, 0] = Y0
+    T = np.empty((6, K))
+    P = np.empty((3, K))
     p = Y0[9:12]
-    Rd, pd = _split(Yd)
-    omega = _vee(Rd @ R.T)  # (K, 3)
-    v = pd - np.cross(omega, p)
-    return np.vstack([v.T, omega.T]), pd.T
+    for k in range(K):
+        om = _omega(Yd, k, Y0c, 0)
+        for i in range(3):
+            P[i, k] = Yd[9 + i, k]
+            T[3 + i, k] = om[i]
+        T[0, k] = Yd[9, k] - (om[1] * p[2] - om[2] * p[1])
+        T[1, k] = Yd[10, k] - (om[2] * p[0] - om[0] * p[2])
+        T[2, k] = Yd[11, k] - (om[0] * p[1] - om[1] * p[0])
+    return T, P
 
 
 def pair_index(nq: int, m: int) -> np.ndarray:
@@ -129,23 +145,39 @@ def pair_index(nq: int, m: int) -> np.ndarray:
     return index
 
 
-def second_order_twists(Y0, Y1, Y2, index, nq, m):
+@njit(cache=True)
+def second_order_twists(Y0, Y1, Y2, index, nq):
     """q-derivatives of the twist columns: ``dT[:, k, a] = d xi_k / d q_a`` (6 x m x nq) and of
     the position columns (3 x m x nq), from the state ``Y0`` (NS,), its total first derivatives
-    ``Y1`` (NS x m) and total second derivatives ``Y2`` (NS x P) indexed by ``index``."""
-    R = Y0[0:9].reshape(3, 3)
+    ``Y1`` (NS x m) and total second derivatives ``Y2`` (NS x P) indexed by ``index``:
+    ``d omega_k = (R_ka R^T + R_k R_a^T)^vee``, ``d v_k = p_ka - d omega_k x p - omega_k x p_a``.
+    """
+    m = Y1.shape[1]
+    Y0c = np.empty((Y0.shape[0], 1))
+    Y0c[:, 0] = Y0
     p = Y0[9:12]
-    Rd, pd = _split(Y1)  # (m,3,3), (m,3)
-    Rdd, pdd = _split(Y2)  # (P,3,3), (P,3)
-    k_idx, a_idx = np.meshgrid(np.arange(m), np.arange(nq), indexing="ij")
-    pair = index[k_idx, a_idx]  # (m, nq)
-    R_ka = Rdd[pair]  # (m, nq, 3, 3)
-    p_ka = pdd[pair]
-    omega = _vee(Rd @ R.T)  # (m, 3)
-    d_omega = _vee(R_ka @ R.T + Rd[:, None] @ np.swapaxes(Rd[:nq], -1, -2)[None, :])
-    d_v = (p_ka - np.cross(d_omega, p) - np.cross(omega[:, None, :], pd[None, :nq, :]))
-    dT = np.concatenate([d_v, d_omega], axis=-1)  # (m, nq, 6)
-    return np.transpose(dT, (2, 0, 1)), np.transpose(p_ka, (2, 0, 1))
+    dT = np.empty((6, m, nq))
+    dP = np.empty((3, m, nq))
+    omegas = np.empty((m, 3))
+    for k in range(m):
+        omegas[k] = _omega(Y1, k, Y0c, 0)
+    for k in range(m):
+        om = omegas[k]
+        for a in range(nq):
+            c = index[k, a]
+            d_om = _omega(Y2, c, Y0c, 0) + _omega(Y1, k, Y1, a)
+            pka = Y2[9:12, c]
+            pa = Y1[9:12, a]
+            dv0 = pka[0] - (d_om[1] * p[2] - d_om[2] * p[1]) - (om[1] * pa[2] - om[2] * pa[1])
+            dv1 = pka[1] - (d_om[2] * p[0] - d_om[0] * p[2]) - (om[2] * pa[0] - om[0] * pa[2])
+            dv2 = pka[2] - (d_om[0] * p[1] - d_om[1] * p[0]) - (om[0] * pa[1] - om[1] * pa[0])
+            dT[0, k, a] = dv0
+            dT[1, k, a] = dv1
+            dT[2, k, a] = dv2
+            for i in range(3):
+                dT[3 + i, k, a] = d_om[i]
+                dP[i, k, a] = pka[i]
+    return dT, dP
 
 
 def kinematics(robot, q, wrench=None, *, hessians: bool = False,
@@ -202,14 +234,14 @@ def kinematics_at(shape: Shape, *, hessians: bool = False,
         Vu = Y[:, 1 + m:]
         Zab = -np.linalg.solve(Bu, b2[:, 1 + m:])  # d^2 y_u(0) / dx_a dx_b
         dT, dP = second_order_twists(Y2[:, 0], Y2[:, 1:1 + m], Y2[:, 1 + m:] + Vu @ Zab,
-                                     index, nq, m)
+                                     index, nq)
         dJ, dC, dJp, dCp = dT[:, :nq], dT[:, nq:], dP[:, :nq], dP[:, nq:]
         point_dJ = np.zeros((len(pts), 6, nq, nq))
         point_dJp = np.zeros((len(pts), 3, nq, nq))
         for j in range(len(pts)):
             Vj = Yp[j, :, 1 + m:]
             dTj, dPj = second_order_twists(Yp2[j, :, 0], Yp2[j, :, 1:1 + m],
-                                           Yp2[j, :, 1 + m:] + Vj @ Zab, index, nq, m)
+                                           Yp2[j, :, 1 + m:] + Vj @ Zab, index, nq)
             point_dJ[j], point_dJp[j] = dTj[:, :nq], dPj[:, :nq]
 
     return Kinematics(shape=shape, J=J, C=C, Jp=Jp, Cp=Cp, dJ=dJ, dC=dC, dJp=dJp, dCp=dCp,
