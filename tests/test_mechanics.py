@@ -429,14 +429,20 @@ def test_warm_start_from_a_neighbour(loaded):
     q2 = q + np.array([0.01, -0.5e-3, -0.01, 0.5e-3, 0.01, -0.5e-3])
     warm = robot.solve(q2, wrench, guess=prev)
     cold = robot.solve(q2, wrench)
-    assert warm.residual <= 1e-10 and warm.iterations <= 3
+    # a Shape guess runs chord iterations with its boundary Jacobian (cheap value-only
+    # integrations), a bare y_u0 runs Newton; both converge to the same equilibrium
+    assert warm.residual <= 1e-10 and warm.method in ("chord", "newton")
     assert warm.rhs_evaluations <= cold.rhs_evaluations
     np.testing.assert_allclose(warm.tip_position, cold.tip_position, rtol=0, atol=1e-10)
-    again = robot.solve(q2, wrench, guess=prev.y_u0)  # a bare y_u0 works the same
-    np.testing.assert_allclose(again.tip_position, warm.tip_position, rtol=0, atol=0)
+    again = robot.solve(q2, wrench, guess=prev.y_u0)
+    assert again.method == "newton" and again.iterations <= 3
+    np.testing.assert_allclose(again.tip_position, warm.tip_position, rtol=0, atol=1e-10)
+    # the chord solve's exact boundary Jacobian is computed on demand
+    np.testing.assert_allclose(warm.bc_jacobian, again.bc_jacobian, rtol=1e-6,
+                               atol=1e-9 * np.abs(again.bc_jacobian).max())
     same = robot.solve(q2, wrench, guess=warm)  # from the solution itself: nothing to do
     assert same.iterations <= 1
-    np.testing.assert_allclose(same.tip_position, warm.tip_position, rtol=0, atol=0)
+    np.testing.assert_allclose(same.tip_position, warm.tip_position, rtol=0, atol=1e-12)
 
 
 def test_cold_solve_is_deterministic():

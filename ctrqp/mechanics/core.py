@@ -663,3 +663,34 @@ def newton(tp, q, w, yu0, max_step, tol, max_iter, max_halvings):
         if not accepted:
             return yu, norm, it, Bu, path, total, False
     return yu, norm, it, Bu, path, total, norm <= tol
+
+
+@njit(cache=True)
+def chord(tp, q, w, yu0, B, max_step, tol, max_iter):
+    """Chord iterations ``y_u <- y_u - B^-1 b(y_u)`` with a fixed matrix ``B`` (the boundary
+    Jacobian of a neighbouring solution) and value-only integrations, 4-5x cheaper than a
+    Newton iteration. Gives up (``converged = False``) as soon as the residual does not fall
+    10x per iteration. Returns ``(yu, residual, iterations, path, rhs_evaluations,
+    converged)``."""
+    n = tp.shape[0]
+    S0 = np.zeros((3 * n + 8, 0))
+    points = np.zeros(0)
+    yu = yu0.copy()
+    total = 0
+    prev = np.inf
+    for it in range(max_iter + 1):
+        _, b, _, path, evals = evaluate(tp, q, w, yu, S0, 0, points, max_step)
+        total += evals
+        norm = 0.0
+        for k in range(b.shape[0]):
+            a = abs(b[k, 0])
+            if not a <= 1e300:
+                return yu, np.inf, it, path, total, False
+            norm = max(norm, a)
+        if norm <= tol:
+            return yu, norm, it, path, total, True
+        if not norm < 0.1 * prev or it == max_iter:
+            return yu, norm, it, path, total, False
+        prev = norm
+        yu = yu - np.linalg.solve(B, b[:, 0])
+    return yu, prev, max_iter, path, total, False

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -33,12 +33,13 @@ class Shape:
         Max-norm of the scaled boundary residual (1/m) at the solution.
     iterations, rhs_evaluations:
         Newton iterations and right-hand-side evaluations spent by the solve.
-    bc_jacobian:
-        ``B_u = d b / d y_u(0)`` at the solution (scaled residual, eq. IVP_db); see
-        :attr:`bc_condition`.
+    chord_matrix:
+        The boundary Jacobian ``B_u = d b / d y_u(0)`` that warm starts from this shape use for
+        chord iterations: exact at this solution after a Newton solve, inherited from the
+        guess after a chord solve (:attr:`bc_jacobian` is always exact).
     method:
-        How the solve converged: ``"newton"``, ``"continuation"``, ``"restarts"`` or
-        ``"scipy-root"`` (see :mod:`ctrqp.mechanics.shooting`).
+        How the solve converged: ``"chord"``, ``"newton"``, ``"continuation"``,
+        ``"restarts"`` or ``"scipy-root"`` (see :mod:`ctrqp.mechanics.shooting`).
     """
 
     robot: Robot
@@ -54,8 +55,26 @@ class Shape:
     residual: float
     iterations: int
     rhs_evaluations: int
-    bc_jacobian: np.ndarray
+    chord_matrix: np.ndarray
     method: str
+    _bc: list = field(default_factory=list, repr=False, compare=False)
+
+    @property
+    def bc_jacobian(self) -> np.ndarray:
+        """``B_u = d b / d y_u(0)`` at the solution (scaled residual, eq. IVP_db)."""
+        if not self._bc:
+            if self.method == "chord":
+                from ctrqp.mechanics import core
+
+                nu, nq = self.robot.n + 2, self.robot.dof
+                S1 = np.zeros((nq + 6 + nu, nu))
+                S1[nq + 6:] = np.eye(nu)
+                self._bc.append(core._residual(self.robot._params, self.q, self.wrench,
+                                               self.y_u0, S1, np.zeros(0),
+                                               self.robot.max_step)[1])
+            else:
+                self._bc.append(self.chord_matrix)
+        return self._bc[0]
 
     @property
     def bc_condition(self) -> float:

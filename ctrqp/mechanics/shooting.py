@@ -3,6 +3,8 @@
 Strategy, cheapest first; each stage stops as soon as the scaled boundary residual (1/m,
 see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
 
+0. from a previous :class:`Shape`: chord iterations with its boundary Jacobian and
+   value-only integrations (several times cheaper), while they converge fast;
 1. damped Newton with the exact residual Jacobian ``B_u`` (first-order jets) and a
    backtracking line search, from ``guess`` (a previous :class:`Shape` or ``y_u0``: the
    warm start follows the equilibrium branch it is given) or, cold and unloaded, from
@@ -94,6 +96,21 @@ def _equilibrium_guess(robot, q, w, yu, tip):
     return out
 
 
+CHORD_ITER = 6
+"""Chord iterations tried on a warm start before Newton."""
+
+
+def _chord(robot, q, w, yu, B):
+    """Chord iterations from a neighbouring shape's ``B_u``, packed like a Newton result (the
+    matrix kept is ``B``); ``None`` when they do not converge fast."""
+    try:
+        out = core.chord(robot._params, q, w, yu, B, robot.max_step, TOLERANCE, CHORD_ITER)
+    except Exception:  # singular B
+        return None
+    yu, residual, iterations, path, evals, ok = out
+    return (yu, residual, iterations, B, path, evals, ok) if ok else None
+
+
 def _continuation(robot, q, w, yu):
     """Ramp the wrench from 0 to ``w`` with equilibrium predictors; the Newton result at full
     load or ``None``."""
@@ -174,8 +191,12 @@ def solve_shape(robot, q, wrench=None, *, guess=None) -> Shape:
     loaded = bool(np.any(w != 0.0))
     best = np.inf
     res = None
-    method = "newton"
-    if guess is not None or not loaded:
+    method = "chord"
+    if isinstance(guess, Shape):
+        res = _chord(robot, q, w, yu, guess.chord_matrix)
+    if res is None or not res[6]:
+        method = "newton"
+    if (res is None or not res[6]) and (guess is not None or not loaded):
         res = _newton(robot, q, w, yu)
         if res is not None:
             best = res[1]
@@ -197,4 +218,4 @@ def solve_shape(robot, q, wrench=None, *, guess=None) -> Shape:
     yu, residual, iterations, Bu, path, evals, _ = res
     return Shape.from_path(robot, q, w, path, y_u0=yu, residual=float(residual),
                            iterations=int(iterations), rhs_evaluations=int(evals),
-                           bc_jacobian=Bu, method=method)
+                           chord_matrix=Bu, method=method)
