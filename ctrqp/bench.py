@@ -151,13 +151,13 @@ def _hessian_case(args):
     robot = paper_robot()
     try:
         base = robot.solve(q)
-        neighbour = robot.solve(q + NEIGHBOUR, guess=base)
+        # the Hessian set of one control step: FK warm-started from the previous step's
+        # shape one joint step away, then J, C, dJ, dC
+        t = time.perf_counter()
+        shape = robot.solve(q + NEIGHBOUR, guess=base)
+        t_fk = time.perf_counter() - t
     except (ConfigurationError, ConvergenceError):
         return None
-    # the Hessian set of one control step: FK warm-started from the neighbour, then J, C, dJ, dC
-    t = time.perf_counter()
-    shape = robot.solve(q, guess=neighbour)
-    t_fk = time.perf_counter() - t
     kin = kinematics_at(shape, hessians=True)
     t_set = time.perf_counter() - t
     out = {"set": (t_fk, t_set, kin.rhs_evaluations + shape.rhs_evaluations)}

@@ -12,9 +12,10 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
 2. load continuation (first for a cold loaded solve): solve unloaded from the same start,
    then apply the wrench in adaptive increments, each predicted from global equilibrium
    (``m(0) = L + p_tip x F``) and corrected by Newton;
-3. under load, Newton from a deterministic sweep of base torsions around the predicted
-   start: the branch followed from the unloaded shape can end at a fold (snap-through)
-   before the full load while another equilibrium exists;
+3. Newton from a deterministic sweep of base torsions around the (load-)predicted start:
+   near elastic instabilities Newton from zero can stall, and under load the branch
+   followed from the unloaded shape can end at a fold (snap-through) before the full load
+   while another equilibrium exists;
 4. SciPy ``root(method="hybr")`` with the exact Jacobian.
 
 If none converges, :class:`~ctrqp.errors.ConvergenceError` carries the best residual. A NaN
@@ -142,17 +143,20 @@ RESTART_TORSION = (-2.0, 2.0, -4.0, 4.0, -6.0, 6.0, -8.0, 8.0, -10.0, 10.0)
 def _restarts(robot, q, w, yu):
     """Newton from a deterministic sweep around the equilibrium-predicted ``y_u(0)``.
 
-    Under load the branch followed from the unloaded solution can end at a fold before the
-    full load while another equilibrium exists, typically one where the long transmission of
-    tube 1 stores a large twist. The sweep offsets ``u_1z(0)`` (``RESTART_TORSION``) and flips
-    the signs of the predicted base bending moment.
+    Near an elastic instability Newton from ``y_u0`` can stall in a local minimum of the
+    residual; under load the branch followed from the unloaded solution can end at a fold
+    before the full load while another equilibrium exists, typically one where the long
+    transmission of tube 1 stores a large twist. The sweep offsets ``u_1z(0)``
+    (``RESTART_TORSION``) and flips the signs of the predicted base bending moment.
     """
-    base = _newton(robot, q, np.zeros(6), yu)
+    base = _newton(robot, q, np.zeros(6), yu) if np.any(w != 0.0) else None
     start = yu if base is None or not base[6] else _equilibrium_guess(
         robot, q, w, base[0], base[4][-1, 10:13])
     n = robot.n
+    flips = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)) if np.any(start[n:]) else (
+        (1.0, 1.0),)
     for du in RESTART_TORSION:
-        for sx, sy in ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)):
+        for sx, sy in flips:
             trial = start.copy()
             trial[0] += du
             trial[n] *= sx
@@ -203,7 +207,7 @@ def solve_shape(robot, q, wrench=None, *, guess=None) -> Shape:
     if (res is None or not res[6]) and loaded:
         method = "continuation"
         res = _continuation(robot, q, w, yu)
-    if (res is None or not res[6]) and loaded:
+    if res is None or not res[6]:
         method = "restarts"
         res = _restarts(robot, q, w, yu)
     if res is None or not res[6]:
