@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import ctrqp
 from ctrqp.errors import ConfigurationError
 from ctrqp.manipulability import IndexValue, body_vmi, cmi, oriented_cmi, oriented_vmi, vmi
 from ctrqp.weights import joint_limit_weights, joint_limit_weights_derivative
@@ -343,10 +342,6 @@ NU = np.array([0.0, 0.0, -1.0])
 
 _CACHE: dict = {}
 
-
-@pytest.fixture(scope="module")
-def robot():
-    return ctrqp.paper_robot()
 
 
 def stencil(robot, config, load):

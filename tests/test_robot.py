@@ -128,10 +128,6 @@ def test_robot_rejects_tubes_that_do_not_nest():
 
 
 # --------------------------------------------------------------------------- joint vectors
-@pytest.fixture(scope="module")
-def robot():
-    return paper_robot()
-
 
 def test_check_q_accepts_valid_and_returns_floats(robot):
     q = robot.q_from([0.1, -0.2, 0.3], [0.03, 0.04, 0.08])

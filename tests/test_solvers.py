@@ -52,24 +52,14 @@ def close(x, ref, backend):
     return np.linalg.norm(x - ref) <= tol
 
 
-CONFIGS = [
-    ([0.0, 2.0, -1.0], [0.063, 0.047, 0.041]),
-    ([0.3, -1.2, 2.5], [0.052, 0.071, 0.058]),
-    ([-2.0, 0.7, 0.4], [0.085, 0.033, 0.046]),
-]
 
 
 @pytest.fixture(scope="module")
-def robot():
-    return ctrqp.paper_robot()
-
-
-@pytest.fixture(scope="module")
-def shapes(robot):
+def shapes(robot, smooth_configs):
     """The fixed configurations plus random ones (exposed lengths 30..150 mm)."""
-    out = [robot.solve(robot.q_from(alpha=a, gamma=g)) for a, g in CONFIGS]
+    out = [robot.solve(robot.q_from(alpha=a, gamma=g)) for a, g in smooth_configs]
     rng = np.random.default_rng(2024)
-    while len(out) < len(CONFIGS) + 4:
+    while len(out) < len(smooth_configs) + 4:
         q = robot.random_q(rng, gamma_range=(0.03, 0.15))
         try:
             out.append(robot.solve(q))

@@ -32,24 +32,11 @@ from ctrqp.tasks import (
 )
 from ctrqp.weights import joint_limit_weights, joint_limit_weights_derivative
 
-# Exposed lengths avoid gamma_1 = 40 mm, gamma_2 = 50 mm, gamma_3 = 50 mm (the curved lengths):
-# there a curvature transition meets a tube end and the forward map has a kink.
-CONFIGS = [
-    ([0.0, 2.0, -1.0], [0.063, 0.047, 0.041]),
-    ([0.3, -1.2, 2.5], [0.052, 0.071, 0.058]),
-    ([-2.0, 0.7, 0.4], [0.085, 0.033, 0.046]),
-]
-
 
 @pytest.fixture(scope="module")
-def robot():
-    return ctrqp.paper_robot()
-
-
-@pytest.fixture(scope="module")
-def kins(robot):
+def kins(robot, smooth_configs):
     out = []
-    for alpha, gamma in CONFIGS:
+    for alpha, gamma in smooth_configs:
         q = robot.q_from(alpha=alpha, gamma=gamma)
         out.append(robot.kinematics(q, hessians=True, points=[0.03, 0.08]))
     return out

@@ -21,10 +21,6 @@ def paper_w(g: float, lo: float = GMIN, hi: float = GMAX) -> float:
     return 1 + abs((hi - lo) ** 2 * (g - gbar) / (2 * (hi - g) ** 2 * (g - lo) ** 2))
 
 
-@pytest.fixture(scope="module")
-def robot():
-    return ctrqp.paper_robot()
-
 
 def sub_robot(n: int):
     return ctrqp.Robot(ctrqp.paper_robot().tubes[:n])
