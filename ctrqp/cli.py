@@ -1,0 +1,328 @@
+"""The ``ctrqp`` command line: ``info``, ``run``, ``compare`` and ``bench``.
+
+::
+
+    ctrqp info [--alpha-deg A A A] [--gamma G G G] [--force FX FY FZ]
+    ctrqp run FILE [--controller tsgp|rr|dls|qp[:backend]] [--rrd PATH] [--plot PATH]
+                   [--json PATH] [--quiet]
+    ctrqp compare FILE [--controllers rr,dls,...] [--json PATH] [--plot PATH] [--rrd PATH]
+                       [--quiet]
+    ctrqp bench fk|hessian|step [--samples N] [--seed S] [--json PATH] [--quiet]
+
+Exit status: 0 on success, 1 when a run stopped early (its partial results are still
+printed and written), 2 for a bad command line or task file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main", "metrics_table"]
+
+
+# =============================================================================== formatting
+def _fmt(x, scale: float = 1.0, digits: int = 3) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x * scale:.{digits}f}"
+
+
+def _g(x) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.4g}"
+
+
+def metrics_table(metrics: dict[str, dict]) -> str:
+    """The comparison table of ``{controller: metrics}`` (see :meth:`SimulationResult.metrics`)."""
+    cols = [("controller", 12), ("steps", 9), ("done", 5), ("mean err", 9), ("max err", 9),
+            ("final err", 9), ("min index", 10), ("mean index", 10), ("min dist", 9),
+            ("peak |ω|", 9), ("peak |v|", 9), ("step ms", 8)]
+    units = ["", "", "", "mm", "mm", "mm", "", "", "mm", "rad/s", "mm/s", ""]
+    head = " ".join(f"{c:<{w}}" if i == 0 else f"{c:>{w}}" for i, (c, w) in enumerate(cols))
+    unit = " ".join(f"{u:<{w}}" if i == 0 else f"{u:>{w}}"
+                    for i, (u, (_, w)) in enumerate(zip(units, cols, strict=True)))
+    lines = [head, unit, "-" * len(head)]
+    for name, m in metrics.items():
+        step_ms = (1e3 * m["wall_time"] / m["steps"]) if m.get("steps") else None
+        row = [name, f"{m['steps']}/{m['steps_planned']}", "yes" if m["completed"] else "NO",
+               _fmt(m["mean_position_error"], 1e3), _fmt(m["max_position_error"], 1e3),
+               _fmt(m["final_position_error"], 1e3), _g(m["min_index"]), _g(m["mean_index"]),
+               _fmt(m["min_obstacle_distance"], 1e3, 2), _fmt(m["peak_rotation_speed"]),
+               _fmt(m["peak_translation_speed"], 1e3), _fmt(step_ms, 1.0, 1)]
+        lines.append(" ".join(f"{v:<{w}}" if i == 0 else f"{v:>{w}}"
+                              for i, (v, (_, w)) in enumerate(zip(row, cols, strict=True))))
+    return "\n".join(lines)
+
+
+def _print(quiet: bool, *args, **kwargs) -> None:
+    if not quiet:
+        print(*args, **kwargs)
+
+
+def _error(msg: str) -> None:
+    print(f"ctrqp: error: {msg}", file=sys.stderr)
+
+
+# =============================================================================== commands
+def _cmd_info(args) -> int:
+    import ctrqp
+    from ctrqp.errors import CtrqpError
+
+    robot = ctrqp.paper_robot()
+    print(f"ctrqp {ctrqp.__version__} -- paper robot (Table 2), tube 1 innermost")
+    hdr = (f"{'tube':<5}{'ID mm':>8}{'OD mm':>8}{'straight mm':>13}{'curved mm':>11}"
+           f"{'kappa 1/m':>11}{'E GPa':>8}{'G GPa':>8}{'gamma mm':>14}")
+    print(hdr)
+    print("-" * len(hdr))
+    for i, t in enumerate(robot.tubes, start=1):
+        print(f"{i:<5}{t.inner_diameter * 1e3:>8.3f}{t.outer_diameter * 1e3:>8.3f}"
+              f"{t.straight_length * 1e3:>13.0f}{t.curved_length * 1e3:>11.0f}"
+              f"{t.curvature:>11.1f}{t.youngs_modulus / 1e9:>8.1f}{t.shear_modulus / 1e9:>8.1f}"
+              f"{f'{t.gamma_min * 1e3:.0f}..{t.gamma_max * 1e3:.0f}':>14}")
+    alpha = np.deg2rad(args.alpha_deg)
+    gamma = np.asarray(args.gamma, dtype=float)
+    wrench = np.r_[np.asarray(args.force, dtype=float), np.zeros(3)]
+    try:
+        q = robot.q_from(alpha, gamma)
+        t0 = time.perf_counter()
+        shape = robot.solve(q, wrench)
+        cold = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        robot.solve(q, wrench, guess=shape)
+        warm = time.perf_counter() - t0
+        kin = robot.kinematics(q, wrench, guess=shape)
+    except CtrqpError as exc:
+        _error(str(exc))
+        return 2
+    from ctrqp import manipulability as mp
+
+    print()
+    print(f"solved shape: alpha = {np.round(args.alpha_deg, 3).tolist()} deg, gamma = "
+          f"{np.round(gamma * 1e3, 3).tolist()} mm, tip force = {wrench[:3].tolist()} N")
+    print(f"  q         = {np.round(q, 6).tolist()}  [alpha_1, beta_1, ...] (rad, m)")
+    print(f"  tip       = {np.round(shape.tip_position * 1e3, 4).tolist()} mm, backbone "
+          f"{shape.length * 1e3:.1f} mm in {len(shape.s)} samples")
+    print(f"  tip axis  = {np.round(shape.rotations[-1][:, 2], 5).tolist()}")
+    print(f"  solve     = {shape.method}, {shape.iterations} iterations, residual "
+          f"{shape.residual:.2e}; {cold * 1e3:.2f} ms cold (first call includes loading "
+          f"the compiled core), {warm * 1e3:.3f} ms warm")
+    print(f"  tip VMI   = {mp.vmi(kin.Jp).value:.5g} (of Jp), oriented compliance along -z = "
+          f"{mp.oriented_cmi(kin.Cp[:, :3], [0, 0, -1]).value:.4g} m/N")
+    return 0
+
+
+def _load(path: str):
+    from ctrqp.scenario import load_scenario
+
+    return load_scenario(path)
+
+
+def _write_outputs(args, scn, results: dict, *, compare: bool) -> None:
+    from ctrqp.logging import record
+    from ctrqp.plotting import plot_comparison, save_figure
+
+    if args.json:
+        path = Path(args.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if compare:
+            from ctrqp.simulation import to_jsonable
+
+            data = {name: r.metrics() for name, r in results.items()}
+            path.write_text(json.dumps(to_jsonable(data), indent=1))
+        else:
+            (result,) = results.values()
+            result.save_json(path)
+        _print(args.quiet, f"wrote {path}")
+    if args.plot:
+        fig = plot_comparison(results, obstacles=scn.obstacles,
+                              title=f"{scn.name}: {scn.description}" if scn.description
+                              else None)
+        _print(args.quiet, f"wrote {save_figure(fig, args.plot)}")
+    if args.rrd:
+        _print(args.quiet, f"wrote {record(results, args.rrd, obstacles=scn.obstacles)}")
+
+
+def _header(scn) -> str:
+    return (f"{scn.name} ({scn.source}): {len(scn.trajectory)} steps of dt = {scn.dt} s, "
+            f"tip force {scn.wrench[:3].tolist()} N, {len(scn.obstacles)} obstacle(s); index "
+            f"{scn.index} ({scn.index_sense})")
+
+
+def _cmd_run(args) -> int:
+    scn = _load(args.file)
+    controller = scn.controller(args.controller)
+    _print(args.quiet, _header(scn))
+    result = scn.run(controller, progress=not args.quiet, raise_on_failure=False)
+    results = {controller.name: result}
+    _print(args.quiet, metrics_table({controller.name: result.metrics()}))
+    _write_outputs(args, scn, results, compare=False)
+    if not result.completed:
+        _error(result.error or "the run stopped early")
+        return 1
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    scn = _load(args.file)
+    names = None
+    if args.controllers:
+        names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    _print(args.quiet, _header(scn))
+    results = scn.compare(names, progress=not args.quiet)
+    _print(args.quiet, metrics_table({k: r.metrics() for k, r in results.items()}))
+    _write_outputs(args, scn, results, compare=True)
+    failed = [r for r in results.values() if not r.completed]
+    for r in failed:
+        _error(r.error or f"{r.controller} stopped early")
+    return 1 if failed else 0
+
+
+def _step_table(data: dict) -> str:
+    hdr = (f"{'solver':<16}{'step ms':>10}{'p10':>8}{'p90':>8}{'kinem. ms':>11}"
+           f"{'solve ms':>10}{'backend ms':>12}{'fail':>6}")
+    lines = [hdr, "-" * len(hdr)]
+    for name, rec in data["solvers"].items():
+        def med(key, rec=rec):
+            return _fmt(rec[key]["median_ms"], 1.0, 3)
+        lines.append(f"{name:<16}{med('step'):>10}{_fmt(rec['step']['p10_ms']):>8}"
+                     f"{_fmt(rec['step']['p90_ms']):>8}{med('kinematics'):>11}"
+                     f"{med('solve'):>10}{med('backend'):>12}{rec['failures']:>6}")
+    return "\n".join(lines)
+
+
+def _cmd_bench(args) -> int:
+    kwargs = {}
+    if args.samples is not None:
+        kwargs["samples"] = args.samples
+    if args.seed is not None:
+        kwargs["seed"] = args.seed
+    if args.what in ("fk", "hessian"):
+        from ctrqp import bench
+
+        fn = bench.fk if args.what == "fk" else bench.hessian
+        fn(json_path=args.json, quiet=args.quiet, **kwargs)
+        return 0
+    from ctrqp.solvers.bench import bench_step
+
+    bar = None
+    progress = None
+    if not args.quiet:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=kwargs.get("samples", 100), desc="bench step", unit="sample",
+                   leave=False)
+
+        def progress(done, total):
+            bar.total = total
+            bar.n = done
+            bar.refresh()
+    try:
+        data = bench_step(progress=progress, **kwargs)
+    finally:
+        if bar is not None:
+            bar.close()
+    _print(args.quiet, f"one control step (scenario-1 stack), {data['samples']} samples, seed "
+                       f"{data['seed']}, median / p10 / p90 over samples:")
+    _print(args.quiet, _step_table(data))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(data, indent=1))
+        _print(args.quiet, f"wrote {args.json}")
+    return 0
+
+
+# =============================================================================== parser
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _controller(text: str) -> str:
+    from ctrqp.scenario import controller_kind
+
+    try:
+        controller_kind(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of :func:`main`."""
+    p = argparse.ArgumentParser(
+        prog="ctrqp", description="Concentric tube robots: mechanics, Hessians, manipulability-"
+                                  "based redundancy resolution (TSGP, RR, DLS, QP).")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    info = sub.add_parser("info", help="the paper robot's tubes and one solved shape")
+    info.add_argument("--alpha-deg", nargs=3, type=float, default=[0.0, 0.0, 0.0],
+                      metavar=("A1", "A2", "A3"), help="base rotations (degrees)")
+    info.add_argument("--gamma", nargs=3, type=float, default=[0.06, 0.06, 0.06],
+                      metavar=("G1", "G2", "G3"), help="exposed lengths (m), default 0.06 each")
+    info.add_argument("--force", nargs=3, type=float, default=[0.0, 0.0, 0.0],
+                      metavar=("FX", "FY", "FZ"), help="tip force (N)")
+    info.set_defaults(func=_cmd_info)
+
+    def outputs(sp, what: str):
+        sp.add_argument("file", help="task file (TOML), e.g. tasks/square.toml")
+        sp.add_argument("--rrd", metavar="PATH", help="write a rerun recording")
+        sp.add_argument("--plot", metavar="PATH", help="write a figure (png, pdf, svg)")
+        sp.add_argument("--json", metavar="PATH", help=what)
+        sp.add_argument("--quiet", action="store_true", help="no progress bars, no table")
+
+    run = sub.add_parser("run", help="simulate one controller on a task file")
+    outputs(run, "write the recorded run (arrays and metrics) as JSON")
+    run.add_argument("--controller", type=_controller, default=None,
+                     help="tsgp, rr, dls, qp or qp:<backend> (default: the file's TSGP)")
+    run.set_defaults(func=_cmd_run)
+
+    cmp_ = sub.add_parser("compare", help="run every controller of a task file and compare")
+    outputs(cmp_, "write {controller: metrics} as JSON")
+    cmp_.add_argument("--controllers", metavar="LIST", default=None,
+                      help="comma-separated subset/extra controllers (default: the file's)")
+    cmp_.set_defaults(func=_cmd_compare)
+
+    bench = sub.add_parser("bench", help="benchmarks (timings, not tests)")
+    bench.add_argument("what", choices=("fk", "hessian", "step"))
+    bench.add_argument("--samples", type=_positive_int, default=None)
+    bench.add_argument("--seed", type=int, default=None)
+    bench.add_argument("--json", metavar="PATH", default=None)
+    bench.add_argument("--quiet", action="store_true")
+    bench.set_defaults(func=_cmd_bench)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``ctrqp`` console script; returns the exit status."""
+    from ctrqp.errors import CtrqpError, ScenarioError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ScenarioError as exc:
+        _error(str(exc))
+        return 2
+    except CtrqpError as exc:
+        _error(f"{type(exc).__name__}: {exc}")
+        return 1
+    except KeyboardInterrupt:  # pragma: no cover - interactive
+        _error("interrupted")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,170 @@
+"""The ``ctrqp`` command line."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ctrqp.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ROOT / "tasks"
+REQUIRED = {"steps": int, "completed": bool, "mean_position_error": float,
+            "max_position_error": float, "final_position_error": float, "min_index": float,
+            "mean_index": float, "peak_joint_speed": float}
+
+
+def test_info(capsys):
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert "paper robot" in out
+    for text in ("0.640", "0.953", "1.400", "500", "250", "100", "20.0", "10..200"):
+        assert text in out, text
+    assert "solved shape" in out and "tip" in out and "residual" in out
+
+
+def test_info_with_a_load(capsys):
+    assert main(["info", "--gamma", "0.05", "0.05", "0.05", "--force", "0", "0", "-0.1"]) == 0
+    assert "tip force = [0.0, 0.0, -0.1] N" in capsys.readouterr().out
+
+
+def test_compare_writes_json_figure_and_recording(tmp_path, capsys):
+    out_json, out_png, out_rrd = tmp_path / "m.json", tmp_path / "f.png", tmp_path / "r.rrd"
+    rc = main(["compare", str(TASKS / "load.toml"), "--json", str(out_json), "--plot",
+               str(out_png), "--rrd", str(out_rrd), "--quiet"])
+    assert rc == 0
+    captured = capsys.readouterr()
+    assert captured.out == ""  # --quiet: no table, no progress
+    data = json.loads(out_json.read_text())
+    assert list(data) == ["rr", "dls", "tsgp", "qp"]
+    for name, m in data.items():
+        for key, kind in REQUIRED.items():
+            assert isinstance(m[key], kind), (name, key, m[key])
+        assert m["completed"] is True and m["steps"] == 20
+        assert "min_obstacle_distance" in m and m["min_obstacle_distance"] is None
+    assert data["tsgp"]["final_position_error"] < data["rr"]["final_position_error"]
+    assert out_png.stat().st_size > 10_000 and out_png.read_bytes()[:4] == b"\x89PNG"
+    from ctrqp.logging import read_rrd
+
+    rec = read_rrd(out_rrd)
+    for name in ("rr", "dls", "tsgp", "qp"):
+        assert len(rec[f"/{name}/metrics/position_error"]["step"]) == 20
+        vals = [v[0] for v in rec[f"/{name}/metrics/position_error"]["Scalars:scalars"]]
+        assert vals[-1] == pytest.approx(data[name]["final_position_error"], rel=1e-12)
+
+
+def test_compare_prints_a_table(capsys):
+    assert main(["compare", str(TASKS / "load.toml"), "--controllers", "rr,tsgp"]) == 0
+    captured = capsys.readouterr()
+    lines = captured.out.splitlines()
+    assert lines[0].startswith("load (")
+    header = lines[1]
+    for col in ("controller", "steps", "mean err", "max err", "final err", "min index",
+                "mean index", "min dist", "peak"):
+        assert col in header
+    rows = [line.split()[0] for line in lines[4:]]
+    assert rows == ["rr", "tsgp"]
+    assert "20/20" in lines[4]
+    assert "load/rr" in captured.err  # progress bars go to stderr
+
+
+def test_run_one_controller(tmp_path, capsys):
+    path = tmp_path / "run.json"
+    rc = main(["run", str(TASKS / "load.toml"), "--controller", "rr", "--json", str(path),
+               "--quiet"])
+    assert rc == 0 and capsys.readouterr().out == ""
+    data = json.loads(path.read_text())
+    assert data["controller"] == "rr" and data["metrics"]["completed"] is True
+    assert len(data["q"]) == 20 and len(data["q"][0]) == 6
+    assert data["metrics"]["final_position_error"] == pytest.approx(
+        np.linalg.norm(np.subtract(data["tip"][-1], data["target"][-1])))
+
+
+def test_run_defaults_to_tsgp_and_accepts_a_qp_backend(capsys):
+    assert main(["run", str(TASKS / "load.toml")]) == 0
+    out = capsys.readouterr().out
+    assert "\ntsgp " in out
+    import qpsolvers
+
+    backend = "clarabel" if "clarabel" in qpsolvers.available_solvers else \
+        qpsolvers.available_solvers[0]
+    assert main(["run", str(TASKS / "load.toml"), "--controller", f"qp:{backend}"]) == 0
+    assert f"qp:{backend}" in capsys.readouterr().out
+
+
+def test_malformed_task_file_exits_2_with_file_and_key(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text((TASKS / "load.toml").read_text().replace("points = 20", "points = -3"))
+    assert main(["compare", str(bad), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.toml" in err and "trajectory.points" in err and ">= 1" in err
+    bad.write_text((TASKS / "load.toml").read_text() + "\n[extra]\nx = 1\n")
+    assert main(["run", str(bad)]) == 2
+    assert "extra" in capsys.readouterr().err
+    assert main(["run", str(tmp_path / "nope.toml")]) == 2
+    assert "nope.toml" in capsys.readouterr().err
+
+
+def test_unknown_controller_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["run", str(TASKS / "load.toml"), "--controller", "lqr"])
+    assert info.value.code == 2
+    assert "lqr" in capsys.readouterr().err
+
+
+def test_a_failed_run_exits_1_and_still_writes(tmp_path, capsys):
+    text = (TASKS / "load.toml").read_text().replace(
+        "end = [0.0106066, 0.0, 0.0106066]", "end = [0.0, 0.0, 0.5]").replace(
+        "points = 20", "points = 2")
+    far = tmp_path / "far.toml"
+    far.write_text(text)
+    path = tmp_path / "far.json"
+    rc = main(["run", str(far), "--controller", "rr", "--json", str(path), "--quiet"])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "rr: step 0 of 2" in err
+    data = json.loads(path.read_text())
+    assert data["metrics"]["completed"] is False and data["metrics"]["steps"] == 0
+
+
+def test_bench_step(tmp_path, capsys):
+    path = tmp_path / "step.json"
+    assert main(["bench", "step", "--samples", "2", "--seed", "1", "--json", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "tsgp" in out and "step ms" in out
+    data = json.loads(path.read_text())
+    assert data["samples"] == 2 and data["seed"] == 1 and "tsgp" in data["solvers"]
+
+
+@pytest.mark.parametrize("what", ["fk", "hessian"])
+def test_bench_fk_and_hessian_are_wired_to_ctrqp_bench(what, monkeypatch, tmp_path):
+    import ctrqp.bench
+
+    calls = []
+    monkeypatch.setattr(ctrqp.bench, what, lambda **kw: calls.append(kw) or {})
+    path = str(tmp_path / "b.json")
+    assert main(["bench", what, "--samples", "3", "--seed", "4", "--json", path,
+                 "--quiet"]) == 0
+    assert calls == [{"samples": 3, "seed": 4, "json_path": path, "quiet": True}]
+    calls.clear()
+    assert main(["bench", what]) == 0
+    assert calls == [{"json_path": None, "quiet": False}]  # the benchmark's own defaults
+
+
+def test_bench_rejects_bad_sample_counts(capsys):
+    with pytest.raises(SystemExit):
+        main(["bench", "step", "--samples", "0"])
+    assert "positive integer" in capsys.readouterr().err
+
+
+def test_console_entry_point():
+    out = subprocess.run([sys.executable, "-m", "ctrqp.cli", "--help"], capture_output=True,
+                         text=True, timeout=300, cwd=ROOT)
+    assert out.returncode == 0
+    for cmd in ("info", "run", "compare", "bench"):
+        assert cmd in out.stdout
