@@ -7,7 +7,8 @@
                    [--json PATH] [--quiet]
     ctrqp compare FILE [--controllers rr,dls,...] [--json PATH] [--plot PATH] [--rrd PATH]
                        [--quiet]
-    ctrqp bench fk|hessian|step [--samples N] [--seed S] [--json PATH] [--quiet]
+    ctrqp bench fk|hessian|step [--samples N] [--seed S] [--json PATH] [--workers W]
+                                [--subset K] [--quiet]
 
 Exit status: 0 on success, 1 when a run stopped early (its partial results are still
 printed and written), 2 for a bad command line or task file.
@@ -205,9 +206,17 @@ def _cmd_bench(args) -> int:
         kwargs["samples"] = args.samples
     if args.seed is not None:
         kwargs["seed"] = args.seed
+    if args.subset is not None and args.what != "hessian":
+        raise SystemExit("ctrqp bench: --subset applies to 'hessian' only")
+    if args.workers is not None and args.what == "step":
+        raise SystemExit("ctrqp bench: --workers applies to 'fk' and 'hessian' only")
     if args.what in ("fk", "hessian"):
         from ctrqp import bench
 
+        if args.workers is not None:
+            kwargs["workers"] = args.workers
+        if args.subset is not None:
+            kwargs["subset"] = args.subset
         fn = bench.fk if args.what == "fk" else bench.hessian
         fn(json_path=args.json, quiet=args.quiet, **kwargs)
         return 0
@@ -301,6 +310,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--samples", type=_positive_int, default=None)
     bench.add_argument("--seed", type=int, default=None)
     bench.add_argument("--json", metavar="PATH", default=None)
+    bench.add_argument("--workers", type=_positive_int, default=None,
+                       help="processes (fk: 1, hessian: 2 by default)")
+    bench.add_argument("--subset", type=_positive_int, default=None,
+                       help="hessian: configurations that also run every Table 3 column")
     bench.add_argument("--quiet", action="store_true")
     bench.set_defaults(func=_cmd_bench)
     return p

@@ -46,6 +46,8 @@ from typing import Any
 
 import numpy as np
 
+from ctrqp.simulation import named_results
+
 __all__ = [
     "DEFAULT_ELLIPSOID_SCALE",
     "entity_name",
@@ -164,12 +166,7 @@ def record(results, path: str | Path, *, obstacles=None,
     to the ``.rrd`` file ``path`` and close it. Returns the path."""
     import rerun as rr
 
-    if isinstance(results, Mapping):
-        items = list(results.items())
-    elif isinstance(results, (list, tuple)):
-        items = [(r.controller, r) for r in results]
-    else:
-        items = [(results.controller, results)]
+    items = named_results(results)
     path = Path(path)
     if path.parent and not path.parent.exists():
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -16,10 +16,12 @@ no global backend change are needed.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+from ctrqp.simulation import named_results
 
 __all__ = ["INDEX_LABELS", "plot_comparison", "save_figure"]
 
@@ -56,12 +58,7 @@ def plot_comparison(results, *, obstacles=None, title: str | None = None,
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    if isinstance(results, Mapping):
-        items = list(results.items())
-    elif isinstance(results, (list, tuple)):
-        items = [(r.controller, r) for r in results]
-    else:
-        items = [(results.controller, results)]
+    items = named_results(results)
     if controllers is not None:
         items = [(k, v) for k, v in items if k in controllers]
     if not items:

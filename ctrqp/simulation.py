@@ -33,7 +33,7 @@ import itertools
 import json
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -449,6 +449,15 @@ class SimulationResult:
     def load_json(cls, path: str | Path) -> SimulationResult:
         """Read a file written by :meth:`save_json`."""
         return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+def named_results(results) -> list[tuple[str, SimulationResult]]:
+    """``(name, result)`` pairs of a ``{name: result}`` map, a list of results or one result."""
+    if isinstance(results, Mapping):
+        return list(results.items())
+    if isinstance(results, (list, tuple)):
+        return [(r.controller, r) for r in results]
+    return [(results.controller, results)]
 
 
 def to_jsonable(x):

@@ -61,6 +61,19 @@ def _float_array(value, name: str, shape: tuple[int, ...] | None = None) -> np.n
     return arr
 
 
+def _rows(kind: str, mname: str, matrix, vname: str, vector, names):
+    """Validated ``(matrix (m x 2n), vector (m,), names)`` of a block of task rows."""
+    M = np.atleast_2d(_float_array(matrix, f"{kind}.{mname}"))
+    v = np.atleast_1d(_float_array(vector, f"{kind}.{vname}"))
+    if M.ndim != 2 or v.shape != (M.shape[0],):
+        raise TaskDefinitionError(
+            f"{kind} needs {mname} (m x 2n) and {vname} (m,), got {M.shape} and {v.shape}")
+    names = tuple(names) or tuple(f"row{i}" for i in range(M.shape[0]))
+    if len(names) != M.shape[0]:
+        raise TaskDefinitionError(f"{kind} has {M.shape[0]} rows but {len(names)} names")
+    return M, v, names
+
+
 @dataclass(frozen=True)
 class Equality:
     """Rows ``A q-dot = b`` of a task; ``names`` labels each row (for reports)."""
@@ -70,14 +83,7 @@ class Equality:
     names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        A = np.atleast_2d(_float_array(self.A, "Equality.A"))
-        b = np.atleast_1d(_float_array(self.b, "Equality.b"))
-        if A.ndim != 2 or b.shape != (A.shape[0],):
-            raise TaskDefinitionError(
-                f"Equality needs A (m x 2n) and b (m,), got {A.shape} and {b.shape}")
-        names = tuple(self.names) or tuple(f"row{i}" for i in range(A.shape[0]))
-        if len(names) != A.shape[0]:
-            raise TaskDefinitionError(f"Equality has {A.shape[0]} rows but {len(names)} names")
+        A, b, names = _rows("Equality", "A", self.A, "b", self.b, self.names)
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "b", b)
         object.__setattr__(self, "names", names)
@@ -100,15 +106,7 @@ class Inequality:
         if (self.G is None) != (self.h is None):
             raise TaskDefinitionError("Inequality needs both G and h, or neither")
         if self.G is not None:
-            G = np.atleast_2d(_float_array(self.G, "Inequality.G"))
-            h = np.atleast_1d(_float_array(self.h, "Inequality.h"))
-            if G.ndim != 2 or h.shape != (G.shape[0],):
-                raise TaskDefinitionError(
-                    f"Inequality needs G (m x 2n) and h (m,), got {G.shape} and {h.shape}")
-            names = tuple(self.names) or tuple(f"row{i}" for i in range(G.shape[0]))
-            if len(names) != G.shape[0]:
-                raise TaskDefinitionError(
-                    f"Inequality has {G.shape[0]} rows but {len(names)} names")
+            G, h, names = _rows("Inequality", "G", self.G, "h", self.h, self.names)
             object.__setattr__(self, "G", G)
             object.__setattr__(self, "h", h)
             object.__setattr__(self, "names", names)
