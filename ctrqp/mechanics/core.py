@@ -29,19 +29,29 @@ import math
 import numpy as np
 from numba import njit
 
-from ctrqp.mechanics.jets import jaxpy, jfma, jmul, jscale, jsincos, jsub, jzero, pair_count
+from ctrqp.mechanics.jets import (
+    FASTMATH,
+    jaxpy,
+    jfma,
+    jmul,
+    jscale,
+    jsincos,
+    jsub,
+    jzero,
+    pair_count,
+)
 
 IP = 9  # first index of p in the state
 ITH = 12  # first index of theta_2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def state_size(n):
     """Number of state entries for ``n`` tubes."""
     return 13 + 2 * n
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def layout(tp, q):
     """Breakpoints and integration segments of configuration ``q``.
 
@@ -117,7 +127,7 @@ def layout(tp, q):
     return s_dep, e_dep, present, curved, nominal
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def rhs(T, y, d, g, tp, present, curved, M, R, wk):
     """``T[d:d+NS] = L f(T[y:y+NS])`` on segment ``g`` (eqs. ode_kinematics,
     kinematics_relations), in jets. Inputs ``X`` sit at rows 0.., the length jet at row NX,
@@ -214,7 +224,7 @@ def rhs(T, y, d, g, tp, present, curved, M, R, wk):
             jfma(T, dmx, lj, rtf, 1.0, M, R)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def rhs_first_order(T, y, d, g, tp, present, curved, M, wk):
     """:func:`rhs` for jets without second order (``R = 0``), fused by hand: the values as
     scalars, then one pass per direction with the linearised right-hand side (eq. EV).
@@ -347,7 +357,7 @@ def rhs_first_order(T, y, d, g, tp, present, curved, M, wk):
                             - L * rtfxk)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def initial_state(T, y, n, M, R, wk):
     """Initial conditions (eq. initial_cond) from the input jets at rows 0.. of ``T``."""
     NC = T.shape[1]
@@ -384,7 +394,7 @@ def initial_state(T, y, n, M, R, wk):
         T[y + im + 1, k] = T[iyu + n + 1, k]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def moving_length(T, row, s_dep, w_s, e_dep, w_e, value):
     """Length jet ``w_s beta_s + w_e beta_e + const`` into ``row`` (inputs at rows 0..); the
     value part is ``value`` (the constant is implied by it)."""
@@ -400,7 +410,7 @@ STEP_OFFSET = 0.381966
 """Offset of the step-count rounding, so that round segment lengths are not at a jump."""
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def segment_steps(length, max_step):
     """RK4 steps on a segment: ``ceil(length / max_step - STEP_OFFSET)``, at least 2 (1 for an
     empty segment).
@@ -415,7 +425,7 @@ def segment_steps(length, max_step):
     return max(2, int(np.ceil(length / max_step - STEP_OFFSET)))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def evaluate_rhs(T, y, d, g, tp, present, curved, M, R, wk):
     """The right-hand side in jets: the fused first-order version when ``R == 0``."""
     if R == 0:
@@ -424,7 +434,7 @@ def evaluate_rhs(T, y, d, g, tp, present, curved, M, R, wk):
         rhs(T, y, d, g, tp, present, curved, M, R, wk)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def rk4_step(T, y, out, h, g, tp, present, curved, M, R, stages):
     """One RK4 step of size ``h`` (in the normalised parameter) from rows ``y`` into rows
     ``out`` (may equal ``y``); ``stages`` is the first of the 5 state blocks of scratch
@@ -457,7 +467,7 @@ def rk4_step(T, y, out, h, g, tp, present, curved, M, R, stages):
                                                 + T[k4 + r, k])
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
     """Integrate the jets from ``s = 0`` to the tip (fixed-step RK4, see :func:`segment_steps`).
 
@@ -513,13 +523,13 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
     return y, evals, row + 1
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def work_rows(n):
     """Rows of the jet array ``T`` used by :func:`integrate`."""
     return 3 * n + 8 + 1 + 7 * state_size(n) + 10 + 3 * n
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def boundary(T, y, tp, M, R):
     """Scaled boundary residual jets ``b`` (eq. boundary_definition), in 1/m.
 
@@ -551,7 +561,7 @@ def boundary(T, y, tp, M, R):
     return b
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def input_jets(q, w, yu, S1, R):
     """Jet array ``T`` with the input jets ``X`` (values, first-order seeds ``S1``, zero
     second-order parts for the pairs of the first ``R`` directions) in its first rows and room
@@ -570,7 +580,7 @@ def input_jets(q, w, yu, S1, R):
     return T
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def path_rows(tp, q, max_step):
     """Rows needed by ``integrate``'s ``path`` output."""
     nominal = layout(tp, q)[4]
@@ -581,7 +591,7 @@ def path_rows(tp, q, max_step):
     return rows
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def evaluate(tp, q, w, yu, S1, R, points, max_step):
     """One integration with inputs seeded by ``S1`` (first order) and second order for the
     pairs of the first ``R`` directions, body points at the ascending arc lengths ``points``:
@@ -596,7 +606,7 @@ def evaluate(tp, q, w, yu, S1, R, points, max_step):
     return T[y:y + state_size(n)].copy(), b, Ypts, path[:rows], evals
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _residual(tp, q, w, yu, S1, points, max_step):
     """Residual ``b``, ``B_u = d b / d y_u(0)``, max-norm and squared 2-norm (``inf`` on NaN)."""
     _, b, _, path, evals = evaluate(tp, q, w, yu, S1, 0, points, max_step)
@@ -617,7 +627,7 @@ def _residual(tp, q, w, yu, S1, points, max_step):
     return r, Bu, norm, sq, path, evals
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def newton(tp, q, w, yu0, max_step, tol, max_iter, max_halvings):
     """Damped Newton shooting with the exact residual Jacobian and an Armijo backtracking line
     search on ``|b|^2``.
@@ -665,7 +675,7 @@ def newton(tp, q, w, yu0, max_step, tol, max_iter, max_halvings):
     return yu, norm, it, Bu, path, total, norm <= tol
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def chord(tp, q, w, yu0, B, max_step, tol, max_iter):
     """Chord iterations ``y_u <- y_u - B^-1 b(y_u)`` with a fixed matrix ``B`` (the boundary
     Jacobian of a neighbouring solution) and value-only integrations, 4-5x cheaper than a

@@ -23,14 +23,17 @@ import math
 
 from numba import njit
 
+FASTMATH = {"contract"}
+"""LLVM may fuse multiply-adds; no flag that would break NaN / inf checks."""
 
-@njit(cache=True)
+
+@njit(cache=True, fastmath=FASTMATH)
 def pair_count(M, R):
     """Number of second-order pairs ``(a, b)``, ``a < R``, ``a <= b < M``."""
     return R * M - R * (R - 1) // 2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def jmul(T, o, a, b, M, R):
     """``T[o] = T[a] * T[b]``."""
     a0 = T[a, 0]
@@ -47,7 +50,7 @@ def jmul(T, o, a, b, M, R):
             col += 1
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def jfma(T, o, a, b, sign, M, R):
     """``T[o] += sign * T[a] * T[b]``."""
     a0 = sign * T[a, 0]
@@ -64,7 +67,7 @@ def jfma(T, o, a, b, sign, M, R):
             col += 1
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def jsincos(T, so, co, a, M, R):
     """``T[so] = sin(T[a])``, ``T[co] = cos(T[a])``."""
     s0 = math.sin(T[a, 0])
@@ -84,28 +87,28 @@ def jsincos(T, so, co, a, M, R):
             col += 1
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def jaxpy(T, o, c, a):
     """``T[o] += c * T[a]`` for a scalar ``c``."""
     for k in range(T.shape[1]):
         T[o, k] += c * T[a, k]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def jscale(T, o, c, a):
     """``T[o] = c * T[a]`` for a scalar ``c`` (``o == a`` allowed)."""
     for k in range(T.shape[1]):
         T[o, k] = c * T[a, k]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def jsub(T, o, a, b):
     """``T[o] = T[a] - T[b]``."""
     for k in range(T.shape[1]):
         T[o, k] = T[a, k] - T[b, k]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def jzero(T, o):
     """``T[o] = 0``."""
     for k in range(T.shape[1]):
