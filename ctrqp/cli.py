@@ -97,9 +97,11 @@ def _cmd_info(args) -> int:
         t0 = time.perf_counter()
         shape = robot.solve(q, wrench)
         cold = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        robot.solve(q, wrench, guess=shape)
-        warm = time.perf_counter() - t0
+        warm = math.inf
+        for _ in range(5):  # best of 5: the first warm call also loads its compiled code
+            t0 = time.perf_counter()
+            robot.solve(q, wrench, guess=shape)
+            warm = min(warm, time.perf_counter() - t0)
         kin = robot.kinematics(q, wrench, guess=shape)
     except CtrqpError as exc:
         _error(str(exc))
@@ -115,7 +117,7 @@ def _cmd_info(args) -> int:
     print(f"  tip axis  = {np.round(shape.rotations[-1][:, 2], 5).tolist()}")
     print(f"  solve     = {shape.method}, {shape.iterations} iterations, residual "
           f"{shape.residual:.2e}; {cold * 1e3:.2f} ms cold (first call includes loading "
-          f"the compiled core), {warm * 1e3:.3f} ms warm")
+          f"the compiled core), {warm * 1e3:.3f} ms warm (best of 5)")
     print(f"  tip VMI   = {mp.vmi(kin.Jp).value:.5g} (of Jp), oriented compliance along -z = "
           f"{mp.oriented_cmi(kin.Cp[:, :3], [0, 0, -1]).value:.4g} m/N")
     return 0
