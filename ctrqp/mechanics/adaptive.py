@@ -19,13 +19,13 @@ METHODS = ("RK45", "RK23", "DOP853")
 
 
 @njit(cache=True)
-def _rhs_flat(T, yflat, y, d, g, tp, present, curved, M, R, wk):
+def _rhs_flat(T, yflat, y, d, g, tp, present, curved, M, R, wk, sp):
     NS = core.state_size(tp.shape[0])
     NC = T.shape[1]
     for r in range(NS):
         for k in range(NC):
             T[y + r, k] = yflat[r * NC + k]
-    core.evaluate_rhs(T, y, d, g, tp, present, curved, M, R, wk)
+    core.evaluate_rhs(T, y, d, g, tp, present, curved, M, R, wk, sp)
     out = np.empty(NS * NC)
     for r in range(NS):
         for k in range(NC):
@@ -55,13 +55,14 @@ def evaluate_adaptive(robot, q, w, yu, S1, R=0, *, method: str = "DOP853",
     wk = y + 7 * NS
     s_dep, e_dep, present, curved, nominal = core.layout(tp, q)
     core.initial_state(T, y, n, M, R, wk)
+    sp = np.zeros((4, M + 1), np.int64)
     state = T[y:y + NS].reshape(-1).copy()
     evals = 0
     for g in range(len(nominal)):
         core.moving_length(T, lj, s_dep[g], -1.0, e_dep[g], 1.0, nominal[g])
 
         def fun(_, yflat, g=g):
-            return _rhs_flat(T, yflat, y, d, g, tp, present, curved, M, R, wk)
+            return _rhs_flat(T, yflat, y, d, g, tp, present, curved, M, R, wk, sp)
 
         sol = scipy.integrate.solve_ivp(fun, (0.0, 1.0), state, method=method, rtol=rtol,
                                         atol=atol)

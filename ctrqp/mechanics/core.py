@@ -34,11 +34,13 @@ from ctrqp.mechanics.jets import (
     jaxpy,
     jfma,
     jmul,
+    jmul_sparse,
     jscale,
     jsincos,
     jsub,
     jzero,
     pair_count,
+    sparsity,
 )
 
 IP = 9  # first index of p in the state
@@ -128,10 +130,11 @@ def layout(tp, q):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def rhs(T, y, d, g, tp, present, curved, M, R, wk):
+def rhs(T, y, d, g, tp, present, curved, M, R, wk, sp):
     """``T[d:d+NS] = L f(T[y:y+NS])`` on segment ``g`` (eqs. ode_kinematics,
     kinematics_relations), in jets. Inputs ``X`` sit at rows 0.., the length jet at row NX,
-    scratch rows at ``wk``."""
+    scratch rows at ``wk``; ``sp`` (4 x (M + 1) integers) is scratch for the sparsity of the
+    length and force jets (see :func:`~ctrqp.mechanics.jets.jmul_sparse`)."""
     n = tp.shape[0]
     lj = 3 * n + 8
     iF = 2 * n
@@ -145,6 +148,9 @@ def rhs(T, y, d, g, tp, present, curved, M, R, wk):
     uyL = wk + 5
     uzL = wk + 6
     rtf = wk + 7
+    sparsity(T, lj, M, sp, 0)
+    for r in range(3):
+        sparsity(T, iF + r, M, sp, 1 + r)
     # stiffness sums over the present tubes
     K = 0.0
     for i in range(n):
@@ -174,13 +180,13 @@ def rhs(T, y, d, g, tp, present, curved, M, R, wk):
         row = d + iuz + i
         if curved[g, i]:
             if i == 0:
-                jmul(T, row, lj, uy, M, R)
+                jmul_sparse(T, row, lj, uy, 1.0, False, M, R, sp, 0)
             else:
                 s_i = wk + 8 + 2 * i
                 c_i = wk + 9 + 2 * i
                 jmul(T, t1, c_i, uy, M, R)
                 jfma(T, t1, s_i, ux, -1.0, M, R)
-                jmul(T, row, lj, t1, M, R)
+                jmul_sparse(T, row, lj, t1, 1.0, False, M, R, sp, 0)
             jscale(T, row, -tp[i, 2] * tp[i, 0] / tp[i, 1], row)
         else:
             jzero(T, row)
@@ -189,13 +195,13 @@ def rhs(T, y, d, g, tp, present, curved, M, R, wk):
         row = d + ITH + i - 1
         if present[g, i]:
             jsub(T, t1, y + iuz + i, y + iuz)
-            jmul(T, row, lj, t1, M, R)
+            jmul_sparse(T, row, lj, t1, 1.0, False, M, R, sp, 0)
         else:
             jzero(T, row)
     # R' = R (L u)^, p' = L R e3
-    jmul(T, uxL, lj, ux, M, R)
-    jmul(T, uyL, lj, uy, M, R)
-    jmul(T, uzL, lj, y + iuz, M, R)
+    jmul_sparse(T, uxL, lj, ux, 1.0, False, M, R, sp, 0)
+    jmul_sparse(T, uyL, lj, uy, 1.0, False, M, R, sp, 0)
+    jmul_sparse(T, uzL, lj, y + iuz, 1.0, False, M, R, sp, 0)
     for r in range(3):
         R0 = y + 3 * r
         d0 = d + 3 * r
@@ -205,7 +211,7 @@ def rhs(T, y, d, g, tp, present, curved, M, R, wk):
         jfma(T, d0 + 1, R0, uzL, -1.0, M, R)
         jmul(T, d0 + 2, R0, uyL, M, R)
         jfma(T, d0 + 2, R0 + 1, uxL, -1.0, M, R)
-        jmul(T, d + IP + r, lj, R0 + 2, M, R)
+        jmul_sparse(T, d + IP + r, lj, R0 + 2, 1.0, False, M, R, sp, 0)
     # m_xy' = (-u^ m - e3^ R^T F)_xy
     #   m_x' = -u_y m_z + u_z m_y + (R^T F)_y,  m_y' = -u_z m_x + u_x m_z - (R^T F)_x
     dmx = d + im
@@ -217,11 +223,11 @@ def rhs(T, y, d, g, tp, present, curved, M, R, wk):
     for col in range(2):
         jzero(T, rtf)
         for r in range(3):
-            jfma(T, rtf, y + 3 * r + col, iF + r, 1.0, M, R)
+            jmul_sparse(T, rtf, iF + r, y + 3 * r + col, 1.0, True, M, R, sp, 1 + r)
         if col == 0:
-            jfma(T, dmy, lj, rtf, -1.0, M, R)
+            jmul_sparse(T, dmy, lj, rtf, -1.0, True, M, R, sp, 0)
         else:
-            jfma(T, dmx, lj, rtf, 1.0, M, R)
+            jmul_sparse(T, dmx, lj, rtf, 1.0, True, M, R, sp, 0)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -426,19 +432,19 @@ def segment_steps(length, max_step):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def evaluate_rhs(T, y, d, g, tp, present, curved, M, R, wk):
+def evaluate_rhs(T, y, d, g, tp, present, curved, M, R, wk, sp):
     """The right-hand side in jets: the fused first-order version when ``R == 0``."""
     if R == 0:
         rhs_first_order(T, y, d, g, tp, present, curved, M, wk)
     else:
-        rhs(T, y, d, g, tp, present, curved, M, R, wk)
+        rhs(T, y, d, g, tp, present, curved, M, R, wk, sp)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def rk4_step(T, y, out, h, g, tp, present, curved, M, R, stages):
+def rk4_step(T, y, out, h, g, tp, present, curved, M, R, stages, sp):
     """One RK4 step of size ``h`` (in the normalised parameter) from rows ``y`` into rows
     ``out`` (may equal ``y``); ``stages`` is the first of the 5 state blocks of scratch
-    (``yt, k1..k4``) followed by the RHS scratch rows."""
+    (``yt, k1..k4``) followed by the RHS scratch rows; ``sp`` see :func:`rhs`."""
     NS = state_size(tp.shape[0])
     NC = T.shape[1]
     yt = stages
@@ -447,19 +453,19 @@ def rk4_step(T, y, out, h, g, tp, present, curved, M, R, stages):
     k3 = k2 + NS
     k4 = k3 + NS
     wk = k4 + NS
-    evaluate_rhs(T, y, k1, g, tp, present, curved, M, R, wk)
+    evaluate_rhs(T, y, k1, g, tp, present, curved, M, R, wk, sp)
     for r in range(NS):
         for k in range(NC):
             T[yt + r, k] = T[y + r, k] + 0.5 * h * T[k1 + r, k]
-    evaluate_rhs(T, yt, k2, g, tp, present, curved, M, R, wk)
+    evaluate_rhs(T, yt, k2, g, tp, present, curved, M, R, wk, sp)
     for r in range(NS):
         for k in range(NC):
             T[yt + r, k] = T[y + r, k] + 0.5 * h * T[k2 + r, k]
-    evaluate_rhs(T, yt, k3, g, tp, present, curved, M, R, wk)
+    evaluate_rhs(T, yt, k3, g, tp, present, curved, M, R, wk, sp)
     for r in range(NS):
         for k in range(NC):
             T[yt + r, k] = T[y + r, k] + h * T[k3 + r, k]
-    evaluate_rhs(T, yt, k4, g, tp, present, curved, M, R, wk)
+    evaluate_rhs(T, yt, k4, g, tp, present, curved, M, R, wk, sp)
     h6 = h / 6.0
     for r in range(NS):
         for k in range(NC):
@@ -486,6 +492,7 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
     yp = y + NS
     stages = yp + NS
     s_dep, e_dep, present, curved, nominal = layout(tp, q)
+    sp = np.zeros((4, M + 1), np.int64)
     initial_state(T, y, n, M, R, stages)
     s_now = 0.0
     row = 0
@@ -505,14 +512,14 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
                 sigma = step * h
                 moving_length(T, lj, s_dep[g], -(1.0 - sigma), e_dep[g], -sigma,
                               points[nxt] - s_now)
-                rk4_step(T, y, yp, 1.0, g, tp, present, curved, M, R, stages)
+                rk4_step(T, y, yp, 1.0, g, tp, present, curved, M, R, stages, sp)
                 evals += 4
                 for r in range(NS):
                     for k in range(T.shape[1]):
                         Ypts[nxt, r, k] = T[yp + r, k]
                 nxt += 1
             moving_length(T, lj, s_dep[g], -1.0, e_dep[g], 1.0, nominal[g])
-            rk4_step(T, y, y, h, g, tp, present, curved, M, R, stages)
+            rk4_step(T, y, y, h, g, tp, present, curved, M, R, stages, sp)
             evals += 4
             s_now = s_next
             if nominal[g] > 0.0:

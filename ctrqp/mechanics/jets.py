@@ -68,6 +68,45 @@ def jfma(T, o, a, b, sign, M, R):
 
 
 @njit(cache=True, fastmath=FASTMATH)
+def sparsity(T, a, M, sp, row):
+    """Record in ``sp[row]`` the directions where ``T[a]`` has a non-zero first derivative
+    (``sp[row, 0]`` is their count), for :func:`jmul_sparse`."""
+    count = 0
+    for k in range(M):
+        if T[a, 1 + k] != 0.0:
+            count += 1
+            sp[row, count] = k
+    sp[row, 0] = count
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def jmul_sparse(T, o, s, a, sign, accumulate, M, R, sp, row):
+    """``T[o] = sign * T[s] * T[a]`` (``+=`` with ``accumulate``) for a jet ``T[s]`` with no
+    second-order part whose first derivatives vanish outside the directions in ``sp[row]``
+    (segment lengths depend on at most two ``beta``, a force component on itself): only the
+    pairs that contain one of those directions are updated."""
+    s0 = sign * T[s, 0]
+    if accumulate:
+        for k in range(T.shape[1]):
+            T[o, k] += s0 * T[a, k]
+    else:
+        for k in range(T.shape[1]):
+            T[o, k] = s0 * T[a, k]
+    a0 = T[a, 0]
+    c = 1 + M
+    for t in range(sp[row, 0]):
+        dd = sp[row, 1 + t]
+        sd = sign * T[s, 1 + dd]
+        T[o, 1 + dd] += sd * a0
+        if dd < R:  # pairs (dd, j), j >= dd
+            base = c + dd * M - (dd * (dd - 1)) // 2 - dd
+            for j in range(dd, M):
+                T[o, base + j] += sd * T[a, 1 + j]
+        for i in range(min(dd + 1, R)):  # pairs (i, dd), i <= dd
+            T[o, c + i * M - (i * (i - 1)) // 2 - i + dd] += sd * T[a, 1 + i]
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def jsincos(T, so, co, a, M, R):
     """``T[so] = sin(T[a])``, ``T[co] = cos(T[a])``."""
     s0 = math.sin(T[a, 0])
