@@ -1,0 +1,128 @@
+"""The numba core's building blocks: jet arithmetic against closed-form derivatives, the
+fused first-order right-hand side against the generic jet one, segments and step counts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ctrqp
+from ctrqp.mechanics import core, jets
+
+M, R = 7, 3  # directions, second-order rows (pairs (a, b), a < R, a <= b < M)
+PAIRS = [(a, b) for a in range(R) for b in range(a, M)]
+
+
+def jet(value, grad, hess):
+    """Jet row of a function with gradient ``grad`` (M,) and Hessian ``hess`` (M x M)."""
+    return np.r_[value, grad, [hess[a, b] for a, b in PAIRS]]
+
+
+def random_function(rng):
+    g = rng.normal(size=M)
+    H = rng.normal(size=(M, M))
+    return rng.normal(), g, H + H.T
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(5)
+
+
+def test_pair_count():
+    assert jets.pair_count(M, R) == len(PAIRS)
+    assert jets.pair_count(12, 6) == 57
+
+
+def test_product_and_fma_match_the_product_rule(rng):
+    (fa, ga, Ha), (fb, gb, Hb) = random_function(rng), random_function(rng)
+    T = np.zeros((4, 1 + M + len(PAIRS)))
+    T[0], T[1] = jet(fa, ga, Ha), jet(fb, gb, Hb)
+    expected = jet(fa * fb, fa * gb + fb * ga,
+                   fa * Hb + fb * Ha + np.outer(ga, gb) + np.outer(gb, ga))
+    jets.jmul(T, 2, 0, 1, M, R)
+    np.testing.assert_allclose(T[2], expected, rtol=1e-13, atol=1e-13)
+    T[3] = T[0]
+    jets.jfma(T, 3, 0, 1, -2.0, M, R)
+    np.testing.assert_allclose(T[3], T[0] - 2.0 * expected, rtol=1e-13, atol=1e-12)
+
+
+def test_sincos_match_the_chain_rule(rng):
+    f, g, H = random_function(rng)
+    T = np.zeros((3, 1 + M + len(PAIRS)))
+    T[0] = jet(f, g, H)
+    jets.jsincos(T, 1, 2, 0, M, R)
+    np.testing.assert_allclose(T[1], jet(np.sin(f), np.cos(f) * g,
+                                         np.cos(f) * H - np.sin(f) * np.outer(g, g)),
+                               rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(T[2], jet(np.cos(f), -np.sin(f) * g,
+                                         -np.sin(f) * H - np.cos(f) * np.outer(g, g)),
+                               rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.parametrize("dirs", [(), (1,), (4,), (0, 5), (2, 6)])
+def test_sparse_product_equals_dense(rng, dirs):
+    """A jet with no second order and few first-order directions (a segment length, a force
+    component) times a dense jet, with and without accumulation and sign."""
+    grad = np.zeros(M)
+    grad[list(dirs)] = rng.normal(size=len(dirs))
+    f, g, H = random_function(rng)
+    T = np.zeros((5, 1 + M + len(PAIRS)))
+    T[0] = jet(rng.normal(), grad, np.zeros((M, M)))
+    T[1] = jet(f, g, H)
+    T[3] = T[4] = rng.normal(size=T.shape[1])
+    sp = np.zeros((1, M + 1), np.int64)
+    jets.sparsity(T, 0, M, sp, 0)
+    assert sp[0, 0] == len(dirs)
+    jets.jmul(T, 2, 0, 1, M, R)
+    dense = T[2].copy()
+    jets.jmul_sparse(T, 2, 0, 1, 1.0, False, M, R, sp, 0)
+    np.testing.assert_allclose(T[2], dense, rtol=1e-14, atol=1e-14)
+    jets.jfma(T, 3, 0, 1, -1.0, M, R)
+    jets.jmul_sparse(T, 4, 0, 1, -1.0, True, M, R, sp, 0)
+    np.testing.assert_allclose(T[4], T[3], rtol=1e-14, atol=1e-14)
+
+
+def test_fused_first_order_rhs_equals_generic_jets(rng):
+    robot = ctrqp.paper_robot()
+    tp = robot._params
+    present = np.array([[1, 1, 1], [1, 1, 0], [1, 0, 0], [1, 1, 1]], np.bool_)
+    curved = np.array([[1, 1, 1], [0, 1, 0], [1, 0, 0], [0, 0, 0]], np.bool_)
+    for m in (5, 17):
+        T = rng.normal(size=(core.work_rows(3), 1 + m))
+        y, d, wk = 18, 60, 150
+        sp = np.zeros((4, m + 1), np.int64)
+        for g in range(present.shape[0]):
+            T1, T2 = T.copy(), T.copy()
+            core.rhs(T1, y, d, g, tp, present, curved, m, 0, wk, sp)
+            core.rhs_first_order(T2, y, d, g, tp, present, curved, m, wk)
+            rows = slice(d, d + core.state_size(3))
+            np.testing.assert_allclose(T2[rows], T1[rows], rtol=1e-13,
+                                       atol=1e-13 * np.abs(T1[rows]).max())
+
+
+def test_layout_segments_and_ties():
+    robot = ctrqp.paper_robot()
+    q = robot.q_from([0.0, 0.0, 0.0], [0.0251, 0.0203, 0.0752])
+    s_dep, e_dep, present, curved, nominal = core.layout(robot._params, q)
+    ends = q[1::2] + robot.lengths
+    assert s_dep[0] == -1  # the first segment starts at the fixed base plane
+    assert curved[-1].tolist() == [True, False, False]  # tube 1's curved tip
+    assert np.isclose(nominal.sum(), ends[0])
+    assert np.all(nominal >= 0)
+    # the last segment ends at tube 1's end, with only tube 1 present
+    assert e_dep[-1] == 0 and present[-1].tolist() == [True, False, False]
+    # tube 3's transition (s_e,3 - 50 mm > 0) and end are breakpoints moved by beta_3
+    assert list(e_dep).count(2) == 2
+    # ties: equal ends are ordered outer tube first and give an empty segment
+    q_tie = robot.q_from([0.0, 0.0, 0.0], [0.0, 0.05, 0.07])
+    _, e_dep, present, _, nominal = core.layout(robot._params, q_tie)
+    assert e_dep[-2] == 1 and e_dep[-1] == 0 and nominal[-1] == 0.0
+
+
+def test_segment_steps():
+    assert core.segment_steps(0.0, 0.003) == 1
+    assert core.segment_steps(1e-6, 0.003) == 2
+    assert core.segment_steps(0.030, 0.003) == 10  # round lengths are away from the jumps
+    assert core.segment_steps(0.030 + 2e-6, 0.003) == 10
+    assert core.segment_steps(0.030 - 2e-6, 0.003) == 10
