@@ -440,9 +440,11 @@ def test_warm_start_from_a_neighbour(loaded):
     # the chord solve's exact boundary Jacobian is computed on demand
     np.testing.assert_allclose(warm.bc_jacobian, again.bc_jacobian, rtol=1e-6,
                                atol=1e-9 * np.abs(again.bc_jacobian).max())
-    same = robot.solve(q2, wrench, guess=warm)  # from the solution itself: nothing to do
-    assert same.iterations <= 1
-    np.testing.assert_allclose(same.tip_position, warm.tip_position, rtol=0, atol=1e-12)
+    same = robot.solve(q2, wrench, guess=warm)  # the same problem: its solution is returned
+    assert same is warm
+    nearly = robot.solve(q2 + 1e-12, wrench, guess=warm)  # from the solution: nothing to do
+    assert nearly.iterations <= 1
+    np.testing.assert_allclose(nearly.tip_position, warm.tip_position, rtol=0, atol=1e-10)
 
 
 def test_cold_solve_is_deterministic():

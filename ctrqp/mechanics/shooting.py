@@ -191,6 +191,9 @@ def solve_shape(robot, q, wrench=None, *, guess=None) -> Shape:
     """Solve the BVP for joints ``q`` and tip wrench ``[F, L]``; see the module docstring."""
     q = robot.check_q(q)
     w = check_wrench(wrench)
+    if (isinstance(guess, Shape) and guess.robot == robot and np.array_equal(guess.q, q)
+            and np.array_equal(guess.wrench, w)):
+        return guess  # the same problem: its solution
     yu = initial_guess(robot, guess)
     loaded = bool(np.any(w != 0.0))
     best = np.inf
