@@ -48,17 +48,17 @@ class JointLimits(Task):
         by ``gain`` of its excess when outside). Only the QP solver honours them.
 
     The lower limit ``gamma_min >= 0`` also keeps the tube ends in order (``s_e,i >= s_e,i+1``).
-    ``ordering=True`` adds the carriage order of common actuation units, ``beta_i <=
-    beta_{i+1}``, i.e. the extra upper limit ``gamma_i <= l_i - l_{i+1}`` (tighter than
-    ``gamma_max`` for the paper robot's tube 2: 0.15 m); it is off by default because the
-    paper's limits are the gamma range.
+    ``ordering`` (on by default) keeps the base order ``beta_i <= beta_{i+1}`` of Section IV-A
+    ("extending the inner tube too much"), i.e. the extra upper limit
+    ``gamma_i <= l_i - l_{i+1}`` (tighter than ``gamma_max`` for the paper robot's tube 2:
+    0.15 m).
 
     ``margin`` (m) keeps a step from landing exactly on a limit, where the adaptive weight is
     infinite; it must be below half of every tube's range.
     """
 
     def __init__(self, robot, *, adaptive: bool = True, hard: bool = True,
-                 margin: float = 1e-4, gain: float = 1.0, ordering: bool = False,
+                 margin: float = 1e-4, gain: float = 1.0, ordering: bool = True,
                  name: str = "joint_limits") -> None:
         super().__init__(name=name)
         if not (hasattr(robot, "gamma_limits") and hasattr(robot, "dof")):
