@@ -18,6 +18,7 @@ from tqdm import tqdm
 from ctrqp import finite_difference as fd
 from ctrqp.derivatives import kinematics_at
 from ctrqp.errors import ConfigurationError, ConvergenceError
+from ctrqp.mechanics import core
 from ctrqp.mechanics.adaptive import evaluate_adaptive
 from ctrqp.robot import DEFAULT_MAX_STEP, paper_robot
 
@@ -65,9 +66,7 @@ def sample_configurations(samples: int, seed: int, *, loaded: bool):
 def reference_tip(robot, q, w, yu) -> np.ndarray:
     """Tip position by shooting with SciPy DOP853 (rtol 1e-11) from ``yu`` (Newton on the
     adaptive first-order jets)."""
-    nq, nu = robot.dof, robot.n + 2
-    S1 = np.zeros((nq + 6 + nu, nu))
-    S1[nq + 6:] = np.eye(nu)
+    S1 = core.unknown_seeds(robot.n)
     for _ in range(10):
         Y, b, _ = evaluate_adaptive(robot, q, w, yu, S1, method="DOP853", rtol=1e-11,
                                     atol=1e-13)

@@ -614,7 +614,16 @@ def evaluate(tp, q, w, yu, S1, R, points, max_step):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _residual(tp, q, w, yu, S1, points, max_step):
+def unknown_seeds(n):
+    """First-order seeds along the shooting unknowns ``y_u(0)`` only ((3n + 8) x (n + 2))."""
+    S1 = np.zeros((3 * n + 8, n + 2))
+    for k in range(n + 2):
+        S1[2 * n + 6 + k, k] = 1.0
+    return S1
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def boundary_residual(tp, q, w, yu, S1, points, max_step):
     """Residual ``b``, ``B_u = d b / d y_u(0)``, max-norm and squared 2-norm (``inf`` on NaN)."""
     _, b, _, path, evals = evaluate(tp, q, w, yu, S1, 0, points, max_step)
     r = b[:, 0].copy()
@@ -642,15 +651,10 @@ def newton(tp, q, w, yu0, max_step, tol, max_iter, max_halvings):
     Returns ``(yu, residual, iterations, B_u, path, rhs_evaluations, converged)``; the
     residual is the max-norm of the scaled boundary residual (1/m), ``inf`` if NaN appeared.
     """
-    n = tp.shape[0]
-    nu = n + 2
-    nq = 2 * n
-    S1 = np.zeros((nq + 6 + nu, nu))
-    for k in range(nu):
-        S1[nq + 6 + k, k] = 1.0
+    S1 = unknown_seeds(tp.shape[0])
     points = np.zeros(0)
     yu = yu0.copy()
-    r, Bu, norm, sq, path, evals = _residual(tp, q, w, yu, S1, points, max_step)
+    r, Bu, norm, sq, path, evals = boundary_residual(tp, q, w, yu, S1, points, max_step)
     total = evals
     it = 0
     if not norm < np.inf:
@@ -664,7 +668,7 @@ def newton(tp, q, w, yu0, max_step, tol, max_iter, max_halvings):
         accepted = False
         for _ in range(max_halvings + 1):
             trial = yu + t * delta
-            r2, Bu2, norm2, sq2, path2, evals = _residual(tp, q, w, trial, S1, points,
+            r2, Bu2, norm2, sq2, path2, evals = boundary_residual(tp, q, w, trial, S1, points,
                                                           max_step)
             total += evals
             if sq2 <= (1.0 - 1e-4 * t) * sq or norm2 <= tol:

@@ -66,12 +66,9 @@ class Shape:
             if self.method == "chord":
                 from ctrqp.mechanics import core
 
-                nu, nq = self.robot.n + 2, self.robot.dof
-                S1 = np.zeros((nq + 6 + nu, nu))
-                S1[nq + 6:] = np.eye(nu)
-                self._bc.append(core._residual(self.robot._params, self.q, self.wrench,
-                                               self.y_u0, S1, np.zeros(0),
-                                               self.robot.max_step)[1])
+                self._bc.append(core.boundary_residual(
+                    self.robot._params, self.q, self.wrench, self.y_u0,
+                    core.unknown_seeds(self.robot.n), np.zeros(0), self.robot.max_step)[1])
             else:
                 self._bc.append(self.chord_matrix)
         return self._bc[0]

@@ -169,12 +169,11 @@ def _restarts(robot, q, w, yu):
 
 def _scipy_root(robot, q, w, yu):
     tp, max_step = robot._params, robot.max_step
-    nu, nq = robot.n + 2, robot.dof
-    S1 = np.zeros((nq + 6 + nu, nu))
-    S1[nq + 6:, :] = np.eye(nu)
+    nu = robot.n + 2
+    S1 = core.unknown_seeds(robot.n)
 
     def fun(y):
-        r, Bu, norm, _, _, _ = core._residual(tp, q, w, y, S1, np.zeros(0), max_step)
+        r, Bu, norm, _, _, _ = core.boundary_residual(tp, q, w, y, S1, np.zeros(0), max_step)
         if not np.isfinite(norm):
             return np.full(nu, 1e6), np.eye(nu)
         return r, Bu
