@@ -126,3 +126,14 @@ def test_segment_steps():
     assert core.segment_steps(0.030, 0.003) == 10  # round lengths are away from the jumps
     assert core.segment_steps(0.030 + 2e-6, 0.003) == 10
     assert core.segment_steps(0.030 - 2e-6, 0.003) == 10
+
+
+def test_cross_product_equals_products(rng):
+    T = np.zeros((12, 1 + M + len(PAIRS)))
+    for r in range(6):
+        T[r] = jet(*random_function(rng))
+    jets.jcross(T, 6, 0, 3, M, R)
+    for row, (i, j) in enumerate([(1, 2), (2, 0), (0, 1)]):
+        jets.jmul(T, 9, i, 3 + j, M, R)
+        jets.jfma(T, 9, j, 3 + i, -1.0, M, R)
+        np.testing.assert_allclose(T[6 + row], T[9], rtol=1e-13, atol=1e-12)

@@ -32,6 +32,7 @@ from numba import njit
 from ctrqp.mechanics.jets import (
     FASTMATH,
     jaxpy,
+    jcross,
     jfma,
     jmul,
     jmul_sparse,
@@ -202,16 +203,9 @@ def rhs(T, y, d, g, tp, present, curved, M, R, wk, sp):
     jmul_sparse(T, uxL, lj, ux, 1.0, False, M, R, sp, 0)
     jmul_sparse(T, uyL, lj, uy, 1.0, False, M, R, sp, 0)
     jmul_sparse(T, uzL, lj, y + iuz, 1.0, False, M, R, sp, 0)
-    for r in range(3):
-        R0 = y + 3 * r
-        d0 = d + 3 * r
-        jmul(T, d0, R0 + 1, uzL, M, R)
-        jfma(T, d0, R0 + 2, uyL, -1.0, M, R)
-        jmul(T, d0 + 1, R0 + 2, uxL, M, R)
-        jfma(T, d0 + 1, R0, uzL, -1.0, M, R)
-        jmul(T, d0 + 2, R0, uyL, M, R)
-        jfma(T, d0 + 2, R0 + 1, uxL, -1.0, M, R)
-        jmul_sparse(T, d + IP + r, lj, R0 + 2, 1.0, False, M, R, sp, 0)
+    for r in range(3):  # row r of R' = (row r of R) x (L u)
+        jcross(T, d + 3 * r, y + 3 * r, uxL, M, R)
+        jmul_sparse(T, d + IP + r, lj, y + 3 * r + 2, 1.0, False, M, R, sp, 0)
     # m_xy' = (-u^ m - e3^ R^T F)_xy
     #   m_x' = -u_y m_z + u_z m_y + (R^T F)_y,  m_y' = -u_z m_x + u_x m_z - (R^T F)_x
     dmx = d + im

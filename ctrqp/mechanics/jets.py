@@ -68,6 +68,34 @@ def jfma(T, o, a, b, sign, M, R):
 
 
 @njit(cache=True, fastmath=FASTMATH)
+def jcross(T, o, a, b, M, R):
+    """``T[o:o+3] = T[a:a+3] x T[b:b+3]`` (three consecutive rows each), in one pass over the
+    columns instead of six products."""
+    A0, A1, A2 = T[a, 0], T[a + 1, 0], T[a + 2, 0]
+    B0, B1, B2 = T[b, 0], T[b + 1, 0], T[b + 2, 0]
+    for k in range(T.shape[1]):
+        a0, a1, a2 = T[a, k], T[a + 1, k], T[a + 2, k]
+        b0, b1, b2 = T[b, k], T[b + 1, k], T[b + 2, k]
+        T[o, k] = A1 * b2 + a1 * B2 - A2 * b1 - a2 * B1
+        T[o + 1, k] = A2 * b0 + a2 * B0 - A0 * b2 - a0 * B2
+        T[o + 2, k] = A0 * b1 + a0 * B1 - A1 * b0 - a1 * B0
+    T[o, 0] = A1 * B2 - A2 * B1
+    T[o + 1, 0] = A2 * B0 - A0 * B2
+    T[o + 2, 0] = A0 * B1 - A1 * B0
+    col = 1 + M
+    for i in range(R):
+        ai0, ai1, ai2 = T[a, 1 + i], T[a + 1, 1 + i], T[a + 2, 1 + i]
+        bi0, bi1, bi2 = T[b, 1 + i], T[b + 1, 1 + i], T[b + 2, 1 + i]
+        for j in range(i + 1, M + 1):
+            aj0, aj1, aj2 = T[a, j], T[a + 1, j], T[a + 2, j]
+            bj0, bj1, bj2 = T[b, j], T[b + 1, j], T[b + 2, j]
+            T[o, col] += ai1 * bj2 + aj1 * bi2 - ai2 * bj1 - aj2 * bi1
+            T[o + 1, col] += ai2 * bj0 + aj2 * bi0 - ai0 * bj2 - aj0 * bi2
+            T[o + 2, col] += ai0 * bj1 + aj0 * bi1 - ai1 * bj0 - aj1 * bi0
+            col += 1
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def sparsity(T, a, M, sp, row):
     """Record in ``sp[row]`` the directions where ``T[a]`` has a non-zero first derivative
     (``sp[row, 0]`` is their count), for :func:`jmul_sparse`."""
