@@ -180,31 +180,8 @@ def _hessian_case(args):
     return out
 
 
-def hessian(samples: int = 1000, seed: int = 0, json_path: str | None = None,
-            quiet: bool = False, workers: int = 2, subset: int = 50) -> dict:
-    """The paper's Table 3: Hessian set (J, C, dJ, dC) by derivative propagation (DP) and by
-    the paper's finite-difference baseline (FD), per integrator setting, side by side.
-
-    Every one of the ``samples`` random valid configurations (unloaded, as in the paper) times
-    the full Hessian set of a control step at the default grid -- FK warm-started from a
-    neighbouring configuration plus J, C, dJ, dC. The first ``subset`` of them also run every
-    column (derivatives at a solved shape, best of 3, SciPy columns once) and the error against
-    a tight reference (DP with RK4 at 0.25 mm, computed outside the timed region). The wall
-    time is for ``workers`` processes.
-    """
-    robot = paper_robot()
-    rng = np.random.default_rng(seed)
-    qs = [robot.random_q(rng) for _ in range(samples)]
-    jobs = [(q, HESSIAN_COLUMNS if k < subset else ()) for k, q in enumerate(qs)]
-    t0 = time.perf_counter()
-    rows = [r for r in _run(_hessian_case, jobs, workers, quiet, "bench hessian") if r]
-    wall = time.perf_counter() - t0
-    t_fk, t_set, ev_set = (np.array(v, dtype=float) for v in zip(*[r["set"] for r in rows],
-                                                                 strict=True))
-    result = {"samples": samples, "solved": len(rows), "seed": seed,
-              "subset": min(subset, len(rows)), "workers": workers, "wall_s": wall,
-              "hessian_set_ms": _stats(t_set * 1e3), "fk_warm_ms": _stats(t_fk * 1e3),
-              "hessian_set_rhs_evaluations": _stats(ev_set), "columns": {}}
+def _table3(result: dict, rows: list) -> list[str]:
+    """Fill ``result["columns"]`` and the DP / FD ratios from the subset's rows; the table."""
     for label, method, integrator, setting in HESSIAN_COLUMNS:
         vals = [r[label] for r in rows if label in r]
         t, ev, err = (np.array(v, dtype=float) for v in zip(*vals, strict=True))
@@ -218,23 +195,55 @@ def hessian(samples: int = 1000, seed: int = 0, json_path: str | None = None,
         result[f"ratio_dp_fd_{step}"] = dp / fdm
     cols = result["columns"]
     width = 14
+    return [f"Table 3 (derivatives at a solved shape) on {result['subset']} configurations:",
+            f"{'':28}" + "".join(f"{c[0]:>{width}}" for c in HESSIAN_COLUMNS),
+            f"{'median time (ms)':28}" + "".join(
+                f"{cols[c[0]]['time_ms']['median']:>{width}.3g}" for c in HESSIAN_COLUMNS),
+            f"{'RHS evaluations (median)':28}" + "".join(
+                f"{cols[c[0]]['rhs_evaluations']['median']:>{width}.0f}"
+                for c in HESSIAN_COLUMNS),
+            f"{'max rel. Hessian error':28}" + "".join(
+                f"{cols[c[0]]['max_rel_error']:>{width}.2e}" for c in HESSIAN_COLUMNS),
+            "DP / FD time ratio (same RK4 grid): " + ", ".join(
+                f"{s}: {result[f'ratio_dp_fd_{s}']:.3f}" for s in ("6mm", "3mm", "1.5mm"))]
+
+
+def hessian(samples: int = 1000, seed: int = 0, json_path: str | None = None,
+            quiet: bool = False, workers: int = 2, subset: int = 50) -> dict:
+    """The paper's Table 3: Hessian set (J, C, dJ, dC) by derivative propagation (DP) and by
+    the paper's finite-difference baseline (FD), per integrator setting, side by side.
+
+    Every one of the ``samples`` random valid configurations (unloaded, as in the paper) times
+    the full Hessian set of a control step at the default grid -- FK warm-started from a
+    neighbouring configuration plus J, C, dJ, dC. The first ``subset`` of them also run every
+    column (derivatives at a solved shape, best of 3, SciPy columns once) and the error against
+    a tight reference (DP with RK4 at 0.25 mm, computed outside the timed region); ``subset=0``
+    skips that table. The wall time is for ``workers`` processes.
+    """
+    if samples < 1 or subset < 0 or workers < 1:
+        raise ValueError(f"need samples >= 1, subset >= 0, workers >= 1; got {samples}, "
+                         f"{subset}, {workers}")
+    robot = paper_robot()
+    rng = np.random.default_rng(seed)
+    qs = [robot.random_q(rng) for _ in range(samples)]
+    jobs = [(q, HESSIAN_COLUMNS if k < subset else ()) for k, q in enumerate(qs)]
+    t0 = time.perf_counter()
+    rows = [r for r in _run(_hessian_case, jobs, workers, quiet, "bench hessian") if r]
+    wall = time.perf_counter() - t0
+    t_fk, t_set, ev_set = (np.array(v, dtype=float) for v in zip(*[r["set"] for r in rows],
+                                                                 strict=True))
+    result = {"samples": samples, "solved": len(rows), "seed": seed,
+              "subset": min(subset, len(rows)), "workers": workers, "wall_s": wall,
+              "hessian_set_ms": _stats(t_set * 1e3), "fk_warm_ms": _stats(t_fk * 1e3),
+              "hessian_set_rhs_evaluations": _stats(ev_set), "columns": {}}
     hs = result["hessian_set_ms"]
     lines = [f"ctrqp bench hessian: {len(rows)} random configurations (seed {seed}), "
              f"{workers} worker(s), wall {wall:.1f} s",
              f"Hessian set per control step (FK warm + J + C + dJ + dC, default grid, single "
              f"thread): median {hs['median']:.3g} ms, p10 {hs['p10']:.3g}, p90 {hs['p90']:.3g}"
-             f" (FK part median {result['fk_warm_ms']['median']:.3g} ms)",
-             f"Table 3 (derivatives at a solved shape) on {result['subset']} configurations:",
-             f"{'':28}" + "".join(f"{c[0]:>{width}}" for c in HESSIAN_COLUMNS),
-             f"{'median time (ms)':28}" + "".join(
-                 f"{cols[c[0]]['time_ms']['median']:>{width}.3g}" for c in HESSIAN_COLUMNS),
-             f"{'RHS evaluations (median)':28}" + "".join(
-                 f"{cols[c[0]]['rhs_evaluations']['median']:>{width}.0f}"
-                 for c in HESSIAN_COLUMNS),
-             f"{'max rel. Hessian error':28}" + "".join(
-                 f"{cols[c[0]]['max_rel_error']:>{width}.2e}" for c in HESSIAN_COLUMNS),
-             "DP / FD time ratio (same RK4 grid): " + ", ".join(
-                 f"{s}: {result[f'ratio_dp_fd_{s}']:.3f}" for s in ("6mm", "3mm", "1.5mm"))]
+             f" (FK part median {result['fk_warm_ms']['median']:.3g} ms)"]
+    if result["subset"]:
+        lines += _table3(result, rows)
     return _emit(result, lines, json_path, quiet)
 
 

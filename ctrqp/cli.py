@@ -252,14 +252,25 @@ def _cmd_bench(args) -> int:
 
 
 # =============================================================================== parser
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
+def _int_at_least(minimum: int):
+    """argparse type: an integer >= ``minimum``."""
+
+    what = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return value
+
+    return parse
+
+
+_positive_int = _int_at_least(1)
+_non_negative_int = _int_at_least(0)
 
 
 def _controller(text: str) -> str:
@@ -314,8 +325,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", metavar="PATH", default=None)
     bench.add_argument("--workers", type=_positive_int, default=None,
                        help="processes (fk: 1, hessian: 2 by default)")
-    bench.add_argument("--subset", type=_positive_int, default=None,
-                       help="hessian: configurations that also run every Table 3 column")
+    bench.add_argument("--subset", type=_non_negative_int, default=None,
+                       help="hessian: configurations that also run every Table 3 column "
+                            "(0: none)")
     bench.add_argument("--quiet", action="store_true")
     bench.set_defaults(func=_cmd_bench)
     return p
