@@ -18,6 +18,7 @@ position Jacobian ``Jp = dp/dq`` is reported separately (``p-dot = v + omega x p
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -133,15 +134,18 @@ def first_order_twists(Y0, Yd):
     return T, P
 
 
+@functools.lru_cache(maxsize=8)
 def pair_index(nq: int, m: int) -> np.ndarray:
     """Column of the second-order pair (a, b) = (b, a), a < nq, a <= b < m, in the jets'
-    row-major triangle order (see :mod:`ctrqp.mechanics.jets`); -1 where not computed."""
+    row-major triangle order (see :mod:`ctrqp.mechanics.jets`); -1 where not computed.
+    Cached (read-only): it depends on the tube count only."""
     index = -np.ones((m, m), dtype=np.int64)
     count = 0
     for a in range(nq):
         for b in range(a, m):
             index[a, b] = index[b, a] = count
             count += 1
+    index.flags.writeable = False
     return index
 
 
@@ -213,13 +217,14 @@ def kinematics_at(shape: Shape, *, hessians: bool = False,
     def total(Yj):
         return Yj[:, 1:1 + m] + Yj[:, 1 + m:] @ Z
 
-    T, Pd = first_order_twists(Y[:, 0], total(Y))
-    J, C, Jp, Cp = T[:, :nq], T[:, nq:], Pd[:, :nq], Pd[:, nq:]
-    point_J = np.zeros((len(pts), 6, nq))
-    point_Jp = np.zeros((len(pts), 3, nq))
-    for j in range(len(pts)):
-        Tj, Pj = first_order_twists(Yp[j, :, 0], total(Yp[j]))
-        point_J[j], point_Jp[j] = Tj[:, :nq], Pj[:, :nq]
+    # the tip and the body points alike: row 0 the tip, then the points
+    states = np.concatenate([Y[None], Yp])
+    first = np.zeros((len(states), 6, m))
+    first_p = np.zeros((len(states), 3, m))
+    for j, Yj in enumerate(states):
+        first[j], first_p[j] = first_order_twists(Yj[:, 0], total(Yj))
+    J, C, Jp, Cp = first[0, :, :nq], first[0, :, nq:], first_p[0, :, :nq], first_p[0, :, nq:]
+    point_J, point_Jp = first[1:, :, :nq], first_p[1:, :, :nq]
     point_R = Yp[:, 0:9, 0].reshape(-1, 3, 3)
     point_p = Yp[:, 9:12, 0].copy()
 
@@ -227,22 +232,19 @@ def kinematics_at(shape: Shape, *, hessians: bool = False,
     if hessians:
         # pass 2: second order along the total directions d_k = [e_k; Z_k]
         S1 = np.vstack([np.eye(m), Z])
-        index = pair_index(nq, m)
         Y2, b2, Yp2, _, evals2 = core.evaluate(tp, q, w, yu, S1, nq, pts[order], max_step)
-        Yp2 = Yp2[back]
         evals += evals2
-        Vu = Y[:, 1 + m:]
         Zab = -np.linalg.solve(Bu, b2[:, 1 + m:])  # d^2 y_u(0) / dx_a dx_b
-        dT, dP = second_order_twists(Y2[:, 0], Y2[:, 1:1 + m], Y2[:, 1 + m:] + Vu @ Zab,
-                                     index, nq)
-        dJ, dC, dJp, dCp = dT[:, :nq], dT[:, nq:], dP[:, :nq], dP[:, nq:]
-        point_dJ = np.zeros((len(pts), 6, nq, nq))
-        point_dJp = np.zeros((len(pts), 3, nq, nq))
-        for j in range(len(pts)):
-            Vj = Yp[j, :, 1 + m:]
-            dTj, dPj = second_order_twists(Yp2[j, :, 0], Yp2[j, :, 1:1 + m],
-                                           Yp2[j, :, 1 + m:] + Vj @ Zab, index, nq)
-            point_dJ[j], point_dJp[j] = dTj[:, :nq], dPj[:, :nq]
+        index = pair_index(nq, m)
+        second = np.zeros((len(states), 6, m, nq))
+        second_p = np.zeros((len(states), 3, m, nq))
+        for j, Y2j in enumerate(np.concatenate([Y2[None], Yp2[back]])):
+            second[j], second_p[j] = second_order_twists(
+                Y2j[:, 0], Y2j[:, 1:1 + m], Y2j[:, 1 + m:] + states[j, :, 1 + m:] @ Zab,
+                index, nq)
+        dJ, dC, dJp, dCp = (second[0, :, :nq], second[0, :, nq:], second_p[0, :, :nq],
+                            second_p[0, :, nq:])
+        point_dJ, point_dJp = second[1:, :, :nq], second_p[1:, :, :nq]
 
     return Kinematics(shape=shape, J=J, C=C, Jp=Jp, Cp=Cp, dJ=dJ, dC=dC, dJp=dJp, dCp=dCp,
                       points=pts, point_positions=point_p, point_rotations=point_R,
