@@ -75,7 +75,7 @@ def _newton(robot, q, w, yu, max_iter=MAX_ITER, max_halvings=20):
     try:
         return core.newton(robot._params, q, w, yu, robot.max_step, TOLERANCE, max_iter,
                            max_halvings)
-    except Exception:  # singular B_u inside numba's LAPACK call
+    except np.linalg.LinAlgError:  # singular B_u inside numba's LAPACK call
         return None
 
 
@@ -106,7 +106,7 @@ def _chord(robot, q, w, yu, B):
     matrix kept is ``B``); ``None`` when they do not converge fast."""
     try:
         out = core.chord(robot._params, q, w, yu, B, robot.max_step, TOLERANCE, CHORD_ITER)
-    except Exception:  # singular B
+    except np.linalg.LinAlgError:  # singular B
         return None
     yu, residual, iterations, path, evals, ok = out
     return (yu, residual, iterations, B, path, evals, ok) if ok else None
