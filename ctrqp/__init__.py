@@ -1,6 +1,7 @@
 """ctrqp: concentric tube robots -- Cosserat-rod mechanics, Jacobian / compliance Hessians by
 derivative propagation, manipulability indices and task-based redundancy resolution."""
 
+from ctrqp.description import RobotDescription, Tube
 from ctrqp.errors import (
     ConfigurationError,
     ConvergenceError,
@@ -12,7 +13,7 @@ from ctrqp.errors import (
     SolverNotAvailable,
     TaskDefinitionError,
 )
-from ctrqp.robot import Robot, Tube, paper_robot
+from ctrqp.robot import Robot, four_tube_robot, paper_robot, two_tube_robot
 
 __version__ = "0.1.0"
 
@@ -23,10 +24,13 @@ __all__ = [
     "NoSolutionFound",
     "Robot",
     "RobotDefinitionError",
+    "RobotDescription",
     "ScenarioError",
     "SimulationError",
     "SolverNotAvailable",
     "TaskDefinitionError",
     "Tube",
+    "four_tube_robot",
     "paper_robot",
+    "two_tube_robot",
 ]

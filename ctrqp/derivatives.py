@@ -28,6 +28,7 @@ from numba import njit
 from ctrqp.errors import ConfigurationError
 from ctrqp.mechanics import core
 from ctrqp.mechanics.shape import Shape
+from ctrqp.mechanics.shooting import solve_shape
 
 
 @dataclass(frozen=True)
@@ -190,7 +191,7 @@ def kinematics(robot, q, wrench=None, *, hessians: bool = False,
 
     ``guess`` warm-starts the shape solve (a previous :class:`Shape` or ``y_u0``).
     """
-    shape = robot.solve(q, wrench, guess=guess)
+    shape = solve_shape(robot, q, wrench, guess=guess)
     return kinematics_at(shape, hessians=hessians, points=points)
 
 
@@ -202,7 +203,7 @@ def kinematics_at(shape: Shape, *, hessians: bool = False,
     nu = n + 2
     nx = nq + 6 + nu
     m = nq + 6
-    tp, max_step = robot._params, robot.max_step
+    tp, max_step = robot.tube_table, robot.max_step
     pts = check_points(shape, points)
     order = np.argsort(pts, kind="stable")
     back = np.argsort(order)

@@ -29,7 +29,7 @@ def first_order(robot, q, w, yu, *, integrator: str = "rk4", rtol: float = 1e-10
     nx = robot.dof + 6 + robot.n + 2
     S1 = np.eye(nx)
     if integrator == "rk4":
-        Y, b, _, _, evals = core.evaluate(robot._params, q, w, yu, S1, 0, np.zeros(0),
+        Y, b, _, _, evals = core.evaluate(robot.tube_table, q, w, yu, S1, 0, np.zeros(0),
                                           robot.max_step)
     else:
         Y, b, evals = evaluate_adaptive(robot, q, w, yu, S1, method=integrator, rtol=rtol,

@@ -1,288 +1,108 @@
-"""Robot description: tubes, material, joint limits, and the paper's preset (Table 2).
+"""The robot: its description (:mod:`ctrqp.description`) with the mechanics entry points, and
+the presets.
 
-Conventions (see README and DESIGN.md):
-
-* SI units (m, rad, N, Pa). Tube 1 is the innermost.
-* ``q = [alpha_1, beta_1, ..., alpha_n, beta_n]``; ``beta_i <= 0`` is the position of tube i's
-  base behind the constraint plane at ``s = 0``; tube i ends at ``s_e,i = beta_i + l_i``.
-* Exposed lengths ``gamma_i = s_e,i - s_e,i+1`` and ``gamma_n = s_e,n``.
+``Robot.solve`` (the Cosserat-rod BVP by shooting) and ``Robot.kinematics`` (derivative
+propagation) sit on top of :mod:`ctrqp.mechanics` and :mod:`ctrqp.derivatives`; the
+description itself knows nothing of them.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ctrqp.errors import ConfigurationError, RobotDefinitionError
+from ctrqp.derivatives import Kinematics, kinematics_at
+from ctrqp.description import DEFAULT_MAX_STEP, ENDS_TOLERANCE, RobotDescription, Tube
+from ctrqp.errors import RobotDefinitionError
+from ctrqp.mechanics.shape import Shape
+from ctrqp.mechanics.shooting import solve_shape
 
-if TYPE_CHECKING:
-    from ctrqp.derivatives import Kinematics
-    from ctrqp.mechanics.shape import Shape
+__all__ = ["DEFAULT_MAX_STEP", "ENDS_TOLERANCE", "PRESETS", "Robot", "Tube", "four_tube_robot",
+           "paper_robot", "preset", "two_tube_robot"]
 
-
-DEFAULT_MAX_STEP = 0.003
-"""Default RK4 step bound (m); see the accuracy study in the README."""
-
-ENDS_TOLERANCE = 1e-12
-"""Round-off (m) by which an inner tube may end before the next outer one and still count as
-ending with it (``beta_i = s_e,i - l_i`` is not exact in floating point); the core then
-treats the two ends as equal."""
+Guess = Shape | np.ndarray | None
 
 
-@dataclass(frozen=True)
-class Tube:
-    """One pre-curved super-elastic tube with planar pre-curvature ``u* = [kappa, 0, 0]``.
+class Robot(RobotDescription):
+    """A concentric tube robot (tubes innermost first) with its mechanics.
 
-    Lengths in m, curvature in 1/m, moduli in Pa. ``gamma_min`` / ``gamma_max`` bound the
-    tube's exposed length (the paper's joint limits).
+    Everything of :class:`~ctrqp.description.RobotDescription` (tubes, limits, joint-space
+    helpers such as :meth:`q_from` and :meth:`check_q`), plus :meth:`solve` and
+    :meth:`kinematics`.
     """
 
-    inner_diameter: float
-    outer_diameter: float
-    straight_length: float
-    curved_length: float
-    curvature: float
-    youngs_modulus: float
-    shear_modulus: float
-    gamma_min: float = 0.0
-    gamma_max: float = math.inf
-
-    def __post_init__(self) -> None:
-        for name in ("inner_diameter", "outer_diameter", "straight_length", "curved_length",
-                     "curvature", "youngs_modulus", "shear_modulus", "gamma_min"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(
-                    float(value)):
-                raise RobotDefinitionError(f"{name} must be a finite number, got {value!r}")
-        if isinstance(self.gamma_max, (int, float, np.floating)) and math.isnan(self.gamma_max):
-            raise RobotDefinitionError("gamma_max must not be NaN")
-        if self.inner_diameter < 0:
-            raise RobotDefinitionError(f"inner_diameter must be >= 0, got {self.inner_diameter}")
-        if self.inner_diameter >= self.outer_diameter:
-            raise RobotDefinitionError(
-                f"inner diameter {self.inner_diameter} must be below the outer diameter "
-                f"{self.outer_diameter}")
-        for name in ("straight_length", "curved_length", "youngs_modulus", "shear_modulus"):
-            if getattr(self, name) <= 0:
-                raise RobotDefinitionError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.curvature < 0:
-            raise RobotDefinitionError(
-                f"curvature must be >= 0 (the bending plane is set by alpha), got {self.curvature}")
-        with np.errstate(over="ignore"):
-            derived = [float(np.float64(self.outer_diameter) ** 4 * self.youngs_modulus),
-                       float(np.float64(self.outer_diameter) ** 4 * self.shear_modulus)]
-        if not all(math.isfinite(v) for v in derived):
-            raise RobotDefinitionError(
-                f"bending/torsional stiffness overflow for outer diameter "
-                f"{self.outer_diameter} and moduli {self.youngs_modulus}, {self.shear_modulus}")
-        if self.gamma_min < 0 or not self.gamma_min < self.gamma_max:
-            raise RobotDefinitionError(
-                f"joint limits need 0 <= gamma_min < gamma_max, got [{self.gamma_min}, "
-                f"{self.gamma_max}]")
-
-    @property
-    def length(self) -> float:
-        """Total length ``l_i = l_s,i + l_c,i`` (m)."""
-        return self.straight_length + self.curved_length
-
-    @property
-    def second_moment(self) -> float:
-        """Second moment of area ``I_i = pi (OD^4 - ID^4) / 64`` (m^4)."""
-        return math.pi * (self.outer_diameter**4 - self.inner_diameter**4) / 64.0
-
-    @property
-    def polar_moment(self) -> float:
-        """Polar moment ``J_i = 2 I_i`` (m^4)."""
-        return 2.0 * self.second_moment
-
-    @property
-    def bending_stiffness(self) -> float:
-        """``E I_i`` (N m^2)."""
-        return self.youngs_modulus * self.second_moment
-
-    @property
-    def torsional_stiffness(self) -> float:
-        """``G J_i`` (N m^2)."""
-        return self.shear_modulus * self.polar_moment
-
-
-@dataclass(frozen=True)
-class Robot:
-    """A concentric tube robot: tubes innermost first.
-
-    ``max_step`` (m) sets the fixed RK4 grid of the numerical core: each segment between
-    breakpoints gets ``max(2, ceil(length / max_step))`` steps (see
-    :func:`ctrqp.mechanics.core.segment_steps`); the default is chosen from the accuracy study
-    in the README.
-    """
-
-    tubes: tuple[Tube, ...]
-    max_step: float = DEFAULT_MAX_STEP
-    name: str = "robot"
-    _params: np.ndarray = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        tubes = tuple(self.tubes)
-        object.__setattr__(self, "tubes", tubes)
-        if len(tubes) < 1:
-            raise RobotDefinitionError("a robot needs at least one tube")
-        for k, tube in enumerate(tubes, start=1):
-            if not isinstance(tube, Tube):
-                raise RobotDefinitionError(f"tube {k} is not a Tube: {tube!r}")
-        for k in range(len(tubes) - 1):
-            inner, outer = tubes[k], tubes[k + 1]
-            if inner.outer_diameter > outer.inner_diameter:
-                raise RobotDefinitionError(
-                    f"tubes {k + 1} and {k + 2} do not nest: outer diameter of tube {k + 1} "
-                    f"({inner.outer_diameter}) exceeds inner diameter of tube {k + 2} "
-                    f"({outer.inner_diameter})")
-        if not (isinstance(self.max_step, (int, float, np.floating)) and 0.0 < self.max_step
-                < math.inf):
-            raise RobotDefinitionError(f"max_step must be a positive length (m), got "
-                                       f"{self.max_step!r}")
-        params = np.array([[t.bending_stiffness, t.torsional_stiffness, t.curvature,
-                            t.straight_length, t.length] for t in tubes], dtype=np.float64)
-        object.__setattr__(self, "_params", params)
-
-    # ----------------------------------------------------------------- joint space helpers
-    @property
-    def n(self) -> int:
-        """Number of tubes."""
-        return len(self.tubes)
-
-    @property
-    def dof(self) -> int:
-        """Number of joints ``2 n``."""
-        return 2 * len(self.tubes)
-
-    @property
-    def lengths(self) -> np.ndarray:
-        """Tube lengths ``l_i`` (m)."""
-        return self._params[:, 4].copy()
-
-    @property
-    def gamma_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(gamma_min, gamma_max)`` arrays (m)."""
-        return (np.array([t.gamma_min for t in self.tubes]),
-                np.array([t.gamma_max for t in self.tubes]))
-
-    def check_q(self, q: Sequence[float] | np.ndarray, *, strict: bool = False) -> np.ndarray:
-        """Validate a joint vector and return it as a float array.
-
-        Raises :class:`ConfigurationError` for a wrong length, NaN/inf, ``beta_i > 0``, tube
-        ends out of order (``s_e,1 >= s_e,2 >= ... > 0`` must hold) and, with ``strict``,
-        exposed lengths outside ``[gamma_min, gamma_max]``.
-        """
-        arr = np.asarray(q, dtype=np.float64)
-        if arr.shape != (self.dof,):
-            raise ConfigurationError(
-                f"q must have {self.dof} entries [alpha_1, beta_1, ..., alpha_n, beta_n], got "
-                f"shape {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            bad = [k for k in range(self.dof) if not np.isfinite(arr[k])]
-            raise ConfigurationError(f"q has non-finite entries at indices {bad}: {arr}")
-        betas = arr[1::2]
-        for i, beta in enumerate(betas, start=1):
-            if beta > 0.0:
-                raise ConfigurationError(
-                    f"beta_{i} = {beta:.6g} m > 0: a tube base cannot pass the constraint plane")
-        ends = betas + self.lengths
-        if ends[-1] <= 0.0:
-            raise ConfigurationError(
-                f"tube {self.n} ends at s = {ends[-1]:.6g} m <= 0: nothing is exposed")
-        for i in range(self.n - 1):
-            if ends[i] < ends[i + 1] - ENDS_TOLERANCE:
-                raise ConfigurationError(
-                    f"tube ends out of order: tube {i + 1} ends at {ends[i]:.6g} m before "
-                    f"tube {i + 2} at {ends[i + 1]:.6g} m (inner tubes must extend further)")
-        if strict:
-            gamma = self.exposed_lengths(arr, check=False)
-            lo, hi = self.gamma_limits
-            for i in range(self.n):
-                if not lo[i] <= gamma[i] <= hi[i]:
-                    raise ConfigurationError(
-                        f"exposed length gamma_{i + 1} = {gamma[i]:.6g} m outside its limits "
-                        f"[{lo[i]:.6g}, {hi[i]:.6g}] m")
-        return arr
-
-    def exposed_lengths(self, q: Sequence[float] | np.ndarray, *, check: bool = True) -> np.ndarray:
-        """Exposed lengths ``gamma_i = s_e,i - s_e,i+1`` (``gamma_n = s_e,n``) of ``q`` (m)."""
-        arr = self.check_q(q) if check else np.asarray(q, dtype=np.float64)
-        ends = arr[1::2] + self.lengths
-        gamma = ends.copy()
-        gamma[:-1] -= ends[1:]
-        return gamma
-
-    def q_from(self, alpha: Sequence[float], gamma: Sequence[float], *,
-               strict: bool = False) -> np.ndarray:
-        """Joint vector from base rotations ``alpha`` (rad) and exposed lengths ``gamma`` (m)."""
-        alpha = np.asarray(alpha, dtype=np.float64)
-        gamma = np.asarray(gamma, dtype=np.float64)
-        if alpha.shape != (self.n,) or gamma.shape != (self.n,):
-            raise ConfigurationError(
-                f"alpha and gamma need {self.n} entries each, got {alpha.shape} and {gamma.shape}")
-        if not (np.all(np.isfinite(alpha)) and np.all(np.isfinite(gamma))):
-            raise ConfigurationError(f"alpha and gamma must be finite, got {alpha}, {gamma}")
-        if np.any(gamma < 0.0) or gamma[-1] <= 0.0:
-            raise ConfigurationError(
-                f"exposed lengths must be >= 0 (the outermost > 0), got {gamma}")
-        ends = np.cumsum(gamma[::-1])[::-1]
-        q = np.empty(self.dof)
-        q[0::2] = alpha
-        q[1::2] = ends - self.lengths
-        return self.check_q(q, strict=strict)
-
-    def random_q(self, rng: np.random.Generator, *, gamma_range: tuple[float, float] | None = None,
-                 alpha_range: tuple[float, float] = (-math.pi, math.pi)) -> np.ndarray:
-        """A random valid joint vector: uniform alphas and exposed lengths within the limits
-        (or ``gamma_range``), with every ``beta_i <= 0``."""
-        lo, hi = self.gamma_limits
-        if gamma_range is not None:
-            lo = np.full(self.n, gamma_range[0])
-            hi = np.full(self.n, gamma_range[1])
-        hi = np.minimum(hi, self.lengths)
-        for _ in range(1000):
-            gamma = rng.uniform(lo, hi)
-            ends = np.cumsum(gamma[::-1])[::-1]
-            if np.all(ends <= self.lengths):
-                return self.q_from(rng.uniform(*alpha_range, size=self.n), gamma)
-        raise ConfigurationError("could not sample exposed lengths that fit the tube lengths")
-
-    # ----------------------------------------------------------------- mechanics entry points
     def solve(self, q: Sequence[float] | np.ndarray, wrench: Sequence[float] | None = None, *,
-              guess: Shape | np.ndarray | None = None) -> Shape:
+              guess: Guess = None) -> Shape:
         """Solve the Cosserat-rod BVP (eqs. ode_kinematics .. boundary_definition) by shooting.
 
         ``wrench = [F, L]`` is the tip wrench in the world frame (N, N m). ``guess`` is a
         previous :class:`Shape` (or its ``y_u0``) to warm-start from; it selects the
         equilibrium branch to follow. Raises :class:`ConvergenceError` if no solution is found.
         """
-        from ctrqp.mechanics.shooting import solve_shape
-
         return solve_shape(self, q, wrench, guess=guess)
 
     def kinematics(self, q: Sequence[float] | np.ndarray, wrench: Sequence[float] | None = None,
                    *, hessians: bool = False, points: Sequence[float] | None = None,
-                   guess: Shape | np.ndarray | None = None) -> Kinematics:
+                   guess: Guess = None) -> Kinematics:
         """Shape, spatial Jacobian ``J``, compliance ``C`` (and with ``hessians`` their
         q-derivatives) by derivative propagation (eqs. Jacob_derive, grad_J_C)."""
-        from ctrqp.derivatives import kinematics
+        shape = solve_shape(self, q, wrench, guess=guess)
+        return kinematics_at(shape, hessians=hessians, points=points)
 
-        return kinematics(self, q, wrench, hessians=hessians, points=points, guess=guess)
+
+NITI_E = 60e9
+"""Young's modulus of the presets' NiTi tubes (Pa), the paper's Table 2."""
+
+NITI_G = 23.1e9
+"""Shear modulus of the presets' NiTi tubes (Pa), the paper's Table 2."""
+
+PAPER_TUBES = (  # ID, OD, straight, curved (m), curvature (1/m)
+    (0.640e-3, 0.840e-3, 0.500, 0.040, 20.0),
+    (0.953e-3, 1.270e-3, 0.250, 0.050, 10.0),
+    (1.400e-3, 1.600e-3, 0.100, 0.050, 5.0),
+)
+"""The paper's Table 2, innermost first."""
+
+
+def _niti(spec, gamma_limits, max_step: float, name: str) -> Robot:
+    tubes = tuple(Tube(inner_diameter=i, outer_diameter=o, straight_length=ls, curved_length=lc,
+                       curvature=k, youngs_modulus=NITI_E, shear_modulus=NITI_G,
+                       gamma_min=lo, gamma_max=hi)
+                  for (i, o, ls, lc, k), (lo, hi) in zip(spec, gamma_limits, strict=True))
+    return Robot(tubes, max_step=max_step, name=name)
 
 
 def paper_robot(max_step: float = DEFAULT_MAX_STEP) -> Robot:
     """The three-tube robot of the paper's Table 2 (gamma limits 10 .. 200 mm)."""
-    spec = [  # ID, OD, straight, curved (m), curvature (1/m)
-        (0.640e-3, 0.840e-3, 0.500, 0.040, 20.0),
-        (0.953e-3, 1.270e-3, 0.250, 0.050, 10.0),
-        (1.400e-3, 1.600e-3, 0.100, 0.050, 5.0),
-    ]
-    tubes = tuple(Tube(inner_diameter=i, outer_diameter=o, straight_length=ls, curved_length=lc,
-                       curvature=k, youngs_modulus=60e9, shear_modulus=23.1e9, gamma_min=0.010,
-                       gamma_max=0.200) for i, o, ls, lc, k in spec)
-    return Robot(tubes, max_step=max_step, name="paper")
+    return _niti(PAPER_TUBES, [(0.010, 0.200)] * 3, max_step, "paper")
+
+
+def two_tube_robot(max_step: float = DEFAULT_MAX_STEP) -> Robot:
+    """A two-tube robot: the paper's tubes 1 and 2 (Table 2; curvatures 20 and 10 1/m,
+    curved 40 and 50 mm), gamma limits 10 .. 200 mm."""
+    return _niti(PAPER_TUBES[:2], [(0.010, 0.200)] * 2, max_step, "two_tube")
+
+
+FOURTH_TUBE = (1.700e-3, 2.000e-3, 0.050, 0.030, 2.0)
+"""The outer tube of :func:`four_tube_robot`: ID 1.7 mm, OD 2.0 mm, straight 50 mm, curved
+30 mm, curvature 2 1/m (a stiff, nearly straight guide)."""
+
+
+def four_tube_robot(max_step: float = DEFAULT_MAX_STEP) -> Robot:
+    """A four-tube robot: the paper's three tubes (Table 2, gamma 10 .. 200 mm) inside the
+    stiff outer guide :data:`FOURTH_TUBE` (gamma 10 .. 80 mm, its length)."""
+    return _niti((*PAPER_TUBES, FOURTH_TUBE), [(0.010, 0.200)] * 3 + [(0.010, 0.080)],
+                 max_step, "four_tube")
+
+
+PRESETS = {"paper": paper_robot, "two_tube": two_tube_robot, "four_tube": four_tube_robot}
+"""Preset robots by name (task files' ``[robot] preset = ...``, ``ctrqp info --preset``)."""
+
+
+def preset(name: str, max_step: float = DEFAULT_MAX_STEP) -> Robot:
+    """The preset robot ``name`` (one of :data:`PRESETS`)."""
+    if name not in PRESETS:
+        raise RobotDefinitionError(f"unknown robot preset {name!r} (available: "
+                                   f"{', '.join(PRESETS)})")
+    return PRESETS[name](max_step)

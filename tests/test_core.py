@@ -85,7 +85,7 @@ def test_sparse_product_equals_dense(rng, dirs):
 
 def test_fused_first_order_rhs_equals_generic_jets(rng):
     robot = ctrqp.paper_robot()
-    tp = robot._params
+    tp = robot.tube_table
     present = np.array([[1, 1, 1], [1, 1, 0], [1, 0, 0], [1, 1, 1]], np.bool_)
     curved = np.array([[1, 1, 1], [0, 1, 0], [1, 0, 0], [0, 0, 0]], np.bool_)
     for m in (5, 17):
@@ -104,7 +104,7 @@ def test_fused_first_order_rhs_equals_generic_jets(rng):
 def test_layout_segments_and_ties():
     robot = ctrqp.paper_robot()
     q = robot.q_from([0.0, 0.0, 0.0], [0.0251, 0.0203, 0.0752])
-    s_dep, e_dep, present, curved, nominal = core.layout(robot._params, q)
+    s_dep, e_dep, present, curved, nominal = core.layout(robot.tube_table, q)
     ends = q[1::2] + robot.lengths
     assert s_dep[0] == -1  # the first segment starts at the fixed base plane
     assert curved[-1].tolist() == [True, False, False]  # tube 1's curved tip
@@ -116,7 +116,7 @@ def test_layout_segments_and_ties():
     assert list(e_dep).count(2) == 2
     # ties: equal ends are ordered outer tube first and give an empty segment
     q_tie = robot.q_from([0.0, 0.0, 0.0], [0.0, 0.05, 0.07])
-    _, e_dep, present, _, nominal = core.layout(robot._params, q_tie)
+    _, e_dep, present, _, nominal = core.layout(robot.tube_table, q_tie)
     assert e_dep[-2] == 1 and e_dep[-1] == 0 and nominal[-1] == 0.0
 
 

@@ -43,7 +43,7 @@ def evaluate_adaptive(robot, q, w, yu, S1, R=0, *, method: str = "DOP853",
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    tp = robot._params
+    tp = robot.tube_table
     n = robot.n
     NS = core.state_size(n)
     M = S1.shape[1]

@@ -23,8 +23,11 @@ import math
 
 from numba import njit
 
-FASTMATH = {"contract"}
-"""LLVM may fuse multiply-adds; no flag that would break NaN / inf checks."""
+FASTMATH: set[str] = set()
+"""No fast-math flags at all: strict IEEE arithmetic, so that results are bit-for-bit the
+same whatever numba inlines or loads from its cache (with multiply-add contraction a fresh
+compile and a cached one differed by ~1e-16 per operation, 1e-11 after a closed-loop run),
+and NaN / inf checks stay valid."""
 
 
 @njit(cache=True, fastmath=FASTMATH)

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from ctrqp.robot import Robot
+    from ctrqp.description import RobotDescription
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ class Shape:
         ``"restarts"`` or ``"scipy-root"`` (see :mod:`ctrqp.mechanics.shooting`).
     """
 
-    robot: Robot
+    robot: RobotDescription
     q: np.ndarray
     wrench: np.ndarray
     s: np.ndarray
@@ -67,7 +67,7 @@ class Shape:
                 from ctrqp.mechanics import core
 
                 self._bc.append(core.boundary_residual(
-                    self.robot._params, self.q, self.wrench, self.y_u0,
+                    self.robot.tube_table, self.q, self.wrench, self.y_u0,
                     core.unknown_seeds(self.robot.n), np.zeros(0), self.robot.max_step)[1])
             else:
                 self._bc.append(self.chord_matrix)
@@ -98,7 +98,7 @@ class Shape:
         return float(self.q[1] + self.robot.tubes[0].length)
 
     @classmethod
-    def from_path(cls, robot: Robot, q: np.ndarray, wrench: np.ndarray, path: np.ndarray,
+    def from_path(cls, robot: RobotDescription, q: np.ndarray, wrench: np.ndarray, path: np.ndarray,
                   **solution) -> Shape:
         """Build a shape from the core's ``path`` rows ``[s, R (9), p (3), theta, u_z, m_xy]``."""
         n = robot.n

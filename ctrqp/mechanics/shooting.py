@@ -73,7 +73,7 @@ def initial_guess(robot, guess) -> np.ndarray:
 
 def _newton(robot, q, w, yu, max_iter=MAX_ITER, max_halvings=20):
     try:
-        return core.newton(robot._params, q, w, yu, robot.max_step, TOLERANCE, max_iter,
+        return core.newton(robot.tube_table, q, w, yu, robot.max_step, TOLERANCE, max_iter,
                            max_halvings)
     except np.linalg.LinAlgError:  # singular B_u inside numba's LAPACK call
         return None
@@ -90,7 +90,7 @@ def _equilibrium_guess(robot, q, w, yu, tip):
     c, s_ = np.cos(a), np.sin(a)
     R0 = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
     m = R0.T @ (w[3:] + np.cross(tip, w[:3]))
-    gj = robot._params[:, 1]
+    gj = robot.tube_table[:, 1]
     out = yu.copy()
     out[:n] += (m[2] - gj @ yu[:n]) / gj.sum()
     out[n:] = m[:2]
@@ -105,7 +105,7 @@ def _chord(robot, q, w, yu, B):
     """Chord iterations from a neighbouring shape's ``B_u``, packed like a Newton result (the
     matrix kept is ``B``); ``None`` when they do not converge fast."""
     try:
-        out = core.chord(robot._params, q, w, yu, B, robot.max_step, TOLERANCE, CHORD_ITER)
+        out = core.chord(robot.tube_table, q, w, yu, B, robot.max_step, TOLERANCE, CHORD_ITER)
     except np.linalg.LinAlgError:  # singular B
         return None
     yu, residual, iterations, path, evals, ok = out
@@ -168,7 +168,7 @@ def _restarts(robot, q, w, yu):
 
 
 def _scipy_root(robot, q, w, yu):
-    tp, max_step = robot._params, robot.max_step
+    tp, max_step = robot.tube_table, robot.max_step
     nu = robot.n + 2
     S1 = core.unknown_seeds(robot.n)
 
