@@ -222,7 +222,7 @@ def _cmd_bench(args) -> int:
         fn = bench.fk if args.what == "fk" else bench.hessian
         fn(json_path=args.json, quiet=args.quiet, **kwargs)
         return 0
-    from ctrqp.solvers.bench import bench_step
+    from ctrqp.bench import bench_step
 
     bar = None
     progress = None

@@ -541,7 +541,7 @@ def test_result_behaves_as_an_array():
 
 
 def test_bench_step_smoke():
-    from ctrqp.solvers.bench import bench_step
+    from ctrqp.bench import bench_step
 
     report = bench_step(samples=2, seed=1, backends=BACKENDS[:1])
     assert set(report["solvers"]) == {"tsgp", f"qp:{BACKENDS[0]}"}
