@@ -1,6 +1,7 @@
 """ctrqp: concentric tube robots -- Cosserat-rod mechanics, Jacobian / compliance Hessians by
 derivative propagation, manipulability indices and task-based redundancy resolution."""
 
+from ctrqp.configuration import Configuration
 from ctrqp.description import RobotDescription, Tube
 from ctrqp.errors import (
     ConfigurationError,
@@ -14,10 +15,10 @@ from ctrqp.errors import (
     TaskDefinitionError,
 )
 from ctrqp.robot import Robot, four_tube_robot, paper_robot, two_tube_robot
-
-__version__ = "0.1.0"
+from ctrqp.version import __version__
 
 __all__ = [
+    "Configuration",
     "ConfigurationError",
     "ConvergenceError",
     "CtrqpError",
@@ -30,6 +31,7 @@ __all__ = [
     "SolverNotAvailable",
     "TaskDefinitionError",
     "Tube",
+    "__version__",
     "four_tube_robot",
     "paper_robot",
     "two_tube_robot",

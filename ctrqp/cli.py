@@ -26,6 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ctrqp.errors import ConfigurationError, CtrqpError, ScenarioError
+from ctrqp.robot import PRESETS
+
 __all__ = ["main", "metrics_table"]
 
 
@@ -73,51 +76,73 @@ def _error(msg: str) -> None:
     print(f"ctrqp: error: {msg}", file=sys.stderr)
 
 
-# =============================================================================== commands
-def _cmd_info(args) -> int:
-    import ctrqp
-    from ctrqp.errors import CtrqpError
+class _UsageError(Exception):
+    """A bad command line found after parsing (exit status 2)."""
 
-    robot = ctrqp.paper_robot()
-    print(f"ctrqp {ctrqp.__version__} -- paper robot (Table 2), tube 1 innermost")
+
+# =============================================================================== commands
+def _tube_table(robot) -> str:
     hdr = (f"{'tube':<5}{'ID mm':>8}{'OD mm':>8}{'straight mm':>13}{'curved mm':>11}"
            f"{'kappa 1/m':>11}{'E GPa':>8}{'G GPa':>8}{'gamma mm':>14}")
-    print(hdr)
-    print("-" * len(hdr))
+    lines = [hdr, "-" * len(hdr)]
     for i, t in enumerate(robot.tubes, start=1):
-        print(f"{i:<5}{t.inner_diameter * 1e3:>8.3f}{t.outer_diameter * 1e3:>8.3f}"
-              f"{t.straight_length * 1e3:>13.0f}{t.curved_length * 1e3:>11.0f}"
-              f"{t.curvature:>11.1f}{t.youngs_modulus / 1e9:>8.1f}{t.shear_modulus / 1e9:>8.1f}"
-              f"{f'{t.gamma_min * 1e3:.0f}..{t.gamma_max * 1e3:.0f}':>14}")
-    alpha = np.deg2rad(args.alpha_deg)
-    gamma = np.asarray(args.gamma, dtype=float)
-    wrench = np.r_[np.asarray(args.force, dtype=float), np.zeros(3)]
-    try:
-        q = robot.q_from(alpha, gamma)
-        t0 = time.perf_counter()
-        shape = robot.solve(q, wrench)
-        cold = time.perf_counter() - t0
-        warm = math.inf
-        for _ in range(5):  # best of 5: the first warm call also loads its compiled code
-            t0 = time.perf_counter()
-            robot.solve(q, wrench, guess=shape)
-            warm = min(warm, time.perf_counter() - t0)
-        kin = robot.kinematics(q, wrench, guess=shape)
-    except CtrqpError as exc:
-        _error(str(exc))
-        return 2
-    from ctrqp import manipulability as mp
+        lines.append(f"{i:<5}{t.inner_diameter * 1e3:>8.3f}{t.outer_diameter * 1e3:>8.3f}"
+                     f"{t.straight_length * 1e3:>13.0f}{t.curved_length * 1e3:>11.0f}"
+                     f"{t.curvature:>11.1f}{t.youngs_modulus / 1e9:>8.1f}"
+                     f"{t.shear_modulus / 1e9:>8.1f}"
+                     f"{f'{t.gamma_min * 1e3:.0f}..{t.gamma_max * 1e3:.0f}':>14}")
+    return "\n".join(lines)
 
-    print()
-    print(f"solved shape: alpha = {np.round(args.alpha_deg, 3).tolist()} deg, gamma = "
+
+def _info_q(robot, args) -> np.ndarray:
+    """The joints of ``info``'s configuration (defaults: zero rotations, 60 mm exposed)."""
+    n = robot.n
+    alpha_deg = args.alpha_deg if args.alpha_deg is not None else [0.0] * n
+    gamma = args.gamma if args.gamma is not None else [0.06] * n
+    for flag, values in (("--alpha-deg", alpha_deg), ("--gamma", gamma)):
+        if len(values) != n:
+            raise _UsageError(f"{flag} needs {n} values for the {robot.name} robot "
+                              f"({n} tubes), got {len(values)}")
+    return robot.q_from(np.deg2rad(alpha_deg), np.asarray(gamma, dtype=float), strict=True)
+
+
+def _best_of(fn, repeat: int = 5) -> float:
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _cmd_info(args) -> int:
+    from ctrqp import manipulability as mp
+    from ctrqp.robot import preset
+    from ctrqp.version import __version__
+
+    robot = preset(args.preset)
+    q = _info_q(robot, args)
+    wrench = np.r_[np.asarray(args.force, dtype=float), np.zeros(3)]
+    shape = robot.solve(q, wrench)  # untimed: loads (or compiles) the numerical core
+    neighbour = robot.solve(q + np.tile([0.01, -2e-4], robot.n), wrench)
+    cold = _best_of(lambda: robot.solve(q, wrench))
+    warm = _best_of(lambda: robot.solve(q, wrench, guess=neighbour))
+    kin = robot.kinematics(q, wrench, guess=shape)
+    if not args.quiet:
+        print(f"ctrqp {__version__} -- {robot.name} robot, tube 1 innermost")
+        print(_tube_table(robot))
+        print()
+    gamma = robot.exposed_lengths(q)
+    print(f"solved shape: alpha = {np.round(np.rad2deg(q[0::2]), 3).tolist()} deg, gamma = "
           f"{np.round(gamma * 1e3, 3).tolist()} mm, tip force = {wrench[:3].tolist()} N")
     print(f"  q         = {np.round(q, 6).tolist()}  [alpha_1, beta_1, ...] (rad, m)")
     print(f"  tip       = {np.round(shape.tip_position * 1e3, 4).tolist()} mm, backbone "
           f"{shape.length * 1e3:.1f} mm in {len(shape.s)} samples")
     print(f"  tip axis  = {np.round(shape.rotations[-1][:, 2], 5).tolist()}")
     print(f"  solve     = {shape.method}, {shape.iterations} iterations, residual "
-          f"{shape.residual:.2e}; {cold * 1e3:.2f} ms cold (first call includes loading "
-          f"the compiled core), {warm * 1e3:.3f} ms warm (best of 5)")
+          f"{shape.residual:.2e}")
+    print(f"  timing    = cold solve {cold * 1e3:.3f} ms, warm solve from a neighbour one "
+          f"control step away {warm * 1e3:.3f} ms (best of 5 each, compiled core loaded)")
     print(f"  tip VMI   = {mp.vmi(kin.Jp).value:.5g} (of Jp), oriented compliance along -z = "
           f"{mp.oriented_cmi(kin.Cp[:, :3], [0, 0, -1]).value:.4g} m/N")
     return 0
@@ -137,7 +162,7 @@ def _write_outputs(args, scn, results: dict, *, compare: bool) -> None:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
         if compare:
-            from ctrqp.simulation import to_jsonable
+            from ctrqp.results import to_jsonable
 
             data = {name: r.metrics() for name, r in results.items()}
             path.write_text(json.dumps(to_jsonable(data), indent=1))
@@ -274,11 +299,12 @@ _non_negative_int = _int_at_least(0)
 
 
 def _controller(text: str) -> str:
-    from ctrqp.scenario import controller_kind
+    from ctrqp.errors import SolverNotAvailable
+    from ctrqp.solvers import parse_spec
 
     try:
-        controller_kind(text)
-    except ValueError as exc:
+        parse_spec(text)
+    except SolverNotAvailable as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
 
@@ -290,13 +316,16 @@ def build_parser() -> argparse.ArgumentParser:
                                   "based redundancy resolution (TSGP, RR, DLS, QP).")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    info = sub.add_parser("info", help="the paper robot's tubes and one solved shape")
-    info.add_argument("--alpha-deg", nargs=3, type=float, default=[0.0, 0.0, 0.0],
-                      metavar=("A1", "A2", "A3"), help="base rotations (degrees)")
-    info.add_argument("--gamma", nargs=3, type=float, default=[0.06, 0.06, 0.06],
-                      metavar=("G1", "G2", "G3"), help="exposed lengths (m), default 0.06 each")
+    info = sub.add_parser("info", help="a preset robot's tubes and one solved shape")
+    info.add_argument("--preset", choices=tuple(PRESETS), default="paper",
+                      help="the robot (default: the paper's three tubes)")
+    info.add_argument("--alpha-deg", nargs="+", type=float, default=None, metavar="A",
+                      help="base rotations, one per tube (degrees; default 0 each)")
+    info.add_argument("--gamma", nargs="+", type=float, default=None, metavar="G",
+                      help="exposed lengths, one per tube (m; default 0.06 each)")
     info.add_argument("--force", nargs=3, type=float, default=[0.0, 0.0, 0.0],
-                      metavar=("FX", "FY", "FZ"), help="tip force (N)")
+                      metavar=("FX", "FY", "FZ"), help="tip force (N, world frame)")
+    info.add_argument("--quiet", action="store_true", help="only the solved shape")
     info.set_defaults(func=_cmd_info)
 
     def outputs(sp, what: str):
@@ -335,12 +364,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ctrqp`` console script; returns the exit status."""
-    from ctrqp.errors import CtrqpError, ScenarioError
-
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except ScenarioError as exc:
+    except (ScenarioError, _UsageError) as exc:
+        _error(str(exc))
+        return 2
+    except ConfigurationError as exc:
         _error(str(exc))
         return 2
     except CtrqpError as exc:

@@ -15,10 +15,10 @@ its public :attr:`RobotDescription.tube_table` and joint-space helpers, and
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ctrqp.errors import ConfigurationError, RobotDefinitionError
 
@@ -30,9 +30,10 @@ DEFAULT_MAX_STEP = 0.003
 """Default RK4 step bound (m); see the accuracy study in the README."""
 
 ENDS_TOLERANCE = 1e-12
-"""Round-off (m) by which an inner tube may end before the next outer one and still count as
-ending with it (``beta_i = s_e,i - l_i`` is not exact in floating point); the core then
-treats the two ends as equal."""
+"""Round-off (m) allowed where lengths are compared: an inner tube may end this much before
+the next outer one and still count as ending with it (``beta_i = s_e,i - l_i`` is not exact
+in floating point; the core then treats the two ends as equal), and an exposed length or a
+base may pass its limit by this much."""
 
 
 @dataclass(frozen=True)
@@ -119,12 +120,15 @@ class RobotDescription:
     ``max_step`` (m) sets the fixed RK4 grid of the numerical core: each segment between
     breakpoints gets ``max(2, ceil(length / max_step))`` steps (see
     :func:`ctrqp.mechanics.core.segment_steps`); the default is chosen from the accuracy study
-    in the README.
+    in the README. ``ordered_bases`` makes the base order ``beta_i <= beta_{i+1}`` part of the
+    joint space (the paper's "extending the inner tube too much", Section IV-A; the tube
+    carriages of a real robot cannot pass each other).
     """
 
     tubes: tuple[Tube, ...]
     max_step: float = DEFAULT_MAX_STEP
     name: str = "robot"
+    ordered_bases: bool = True
     tube_table: np.ndarray = field(init=False, repr=False, compare=False)
     """Read-only ``n x 5`` table of what the mechanics need, one row per tube (innermost
     first): ``[E I, G J, kappa, l_s, l]`` (N m^2, N m^2, 1/m, m, m)."""
@@ -175,12 +179,30 @@ class RobotDescription:
         return (np.array([t.gamma_min for t in self.tubes]),
                 np.array([t.gamma_max for t in self.tubes]))
 
-    def check_q(self, q: Sequence[float] | np.ndarray, *, strict: bool = False) -> np.ndarray:
+    @property
+    def gamma_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The joint space of the exposed lengths as a box ``(lo, hi)`` (m).
+
+        ``lo = gamma_min``; ``hi = gamma_max``, and with :attr:`ordered_bases` also
+        ``gamma_i <= l_i - l_{i+1}`` (``l_{n+1} = 0``), which is the base order
+        ``beta_i <= beta_{i+1}`` and ``beta_n <= 0``; ordered bases then imply every
+        ``beta_i <= 0``, so that in the coordinates ``(alpha, gamma)`` the joint space is exactly
+        this box (Section IV-A; Grassmann et al. 2024 use the same change of coordinates).
+        """
+        lo, hi = self.gamma_limits
+        if self.ordered_bases:
+            span = self.lengths - np.r_[self.lengths[1:], 0.0]
+            hi = np.minimum(hi, span)
+        return lo, hi
+
+    def check_q(self, q: ArrayLike, *, strict: bool = False) -> np.ndarray:
         """Validate a joint vector and return it as a float array.
 
         Raises :class:`ConfigurationError` for a wrong length, NaN/inf, ``beta_i > 0``, tube
-        ends out of order (``s_e,1 >= s_e,2 >= ... > 0`` must hold) and, with ``strict``,
-        exposed lengths outside ``[gamma_min, gamma_max]``.
+        ends out of order (``s_e,1 >= s_e,2 >= ... > 0`` must hold) and, with ``strict`` (the
+        joint space of the paper's Section IV-A), exposed lengths outside
+        ``[gamma_min, gamma_max]`` and, with :attr:`ordered_bases`, bases out of order
+        (``beta_i > beta_{i+1}``).
         """
         arr = np.asarray(q, dtype=np.float64)
         if arr.shape != (self.dof,):
@@ -205,16 +227,27 @@ class RobotDescription:
                     f"tube ends out of order: tube {i + 1} ends at {ends[i]:.6g} m before "
                     f"tube {i + 2} at {ends[i + 1]:.6g} m (inner tubes must extend further)")
         if strict:
-            gamma = self.exposed_lengths(arr, check=False)
-            lo, hi = self.gamma_limits
-            for i in range(self.n):
-                if not lo[i] <= gamma[i] <= hi[i]:
-                    raise ConfigurationError(
-                        f"exposed length gamma_{i + 1} = {gamma[i]:.6g} m outside its limits "
-                        f"[{lo[i]:.6g}, {hi[i]:.6g}] m")
+            self._check_limits(arr)
         return arr
 
-    def exposed_lengths(self, q: Sequence[float] | np.ndarray, *, check: bool = True) -> np.ndarray:
+    def check_gamma_limits(self, q: np.ndarray) -> None:
+        """Raise :class:`ConfigurationError` naming the tube when an exposed length of ``q`` is
+        outside ``[gamma_min, gamma_max]``."""
+        _check_box(self.exposed_lengths(q, check=False), *self.gamma_limits, "its limits")
+
+    def _check_limits(self, q: np.ndarray) -> None:
+        self.check_gamma_limits(q)
+        gamma = self.exposed_lengths(q, check=False)
+        if self.ordered_bases:
+            betas = q[1::2]
+            for i in range(self.n - 1):
+                if betas[i] > betas[i + 1] + ENDS_TOLERANCE:
+                    raise ConfigurationError(
+                        f"bases out of order: beta_{i + 1} = {betas[i]:.6g} m > beta_{i + 2} = "
+                        f"{betas[i + 1]:.6g} m (tube {i + 1}'s base would pass tube {i + 2}'s; "
+                        f"gamma_{i + 1} = {gamma[i]:.6g} m > l_{i + 1} - l_{i + 2})")
+
+    def exposed_lengths(self, q: ArrayLike, *, check: bool = True) -> np.ndarray:
         """Exposed lengths ``gamma_i = s_e,i - s_e,i+1`` (``gamma_n = s_e,n``) of ``q`` (m)."""
         arr = self.check_q(q) if check else np.asarray(q, dtype=np.float64)
         ends = arr[1::2] + self.lengths
@@ -222,7 +255,7 @@ class RobotDescription:
         gamma[:-1] -= ends[1:]
         return gamma
 
-    def q_from(self, alpha: Sequence[float], gamma: Sequence[float], *,
+    def q_from(self, alpha: ArrayLike, gamma: ArrayLike, *,
                strict: bool = False) -> np.ndarray:
         """Joint vector from base rotations ``alpha`` (rad) and exposed lengths ``gamma`` (m)."""
         alpha = np.asarray(alpha, dtype=np.float64)
@@ -235,6 +268,8 @@ class RobotDescription:
         if np.any(gamma < 0.0) or gamma[-1] <= 0.0:
             raise ConfigurationError(
                 f"exposed lengths must be >= 0 (the outermost > 0), got {gamma}")
+        if strict:
+            _check_box(gamma, *self.gamma_bounds, "the joint space")
         ends = np.cumsum(gamma[::-1])[::-1]
         q = np.empty(self.dof)
         q[0::2] = alpha
@@ -243,19 +278,31 @@ class RobotDescription:
 
     def random_q(self, rng: np.random.Generator, *, gamma_range: tuple[float, float] | None = None,
                  alpha_range: tuple[float, float] = (-math.pi, math.pi)) -> np.ndarray:
-        """A random valid joint vector: uniform alphas and exposed lengths within the limits
-        (or ``gamma_range``), with every ``beta_i <= 0``."""
-        lo, hi = self.gamma_limits
+        """A random joint vector of the joint space: uniform alphas and exposed lengths within
+        :attr:`gamma_bounds` (intersected with ``gamma_range``), with every ``beta_i <= 0``."""
+        lo, hi = self.gamma_bounds
         if gamma_range is not None:
-            lo = np.full(self.n, gamma_range[0])
-            hi = np.full(self.n, gamma_range[1])
+            lo = np.maximum(lo, gamma_range[0])
+            hi = np.minimum(hi, gamma_range[1])
         hi = np.minimum(hi, self.lengths)
+        if np.any(lo > hi):
+            raise ConfigurationError(f"no exposed lengths in [{lo.tolist()}, {hi.tolist()}] m")
         for _ in range(1000):
             gamma = rng.uniform(lo, hi)
             ends = np.cumsum(gamma[::-1])[::-1]
             if np.all(ends <= self.lengths):
                 return self.q_from(rng.uniform(*alpha_range, size=self.n), gamma)
         raise ConfigurationError("could not sample exposed lengths that fit the tube lengths")
+
+
+def _check_box(gamma: np.ndarray, lo: np.ndarray, hi: np.ndarray, what: str) -> None:
+    """Raise :class:`ConfigurationError` naming the first exposed length outside
+    ``[lo, hi]`` (with the round-off allowance)."""
+    for i in range(gamma.shape[0]):
+        if not lo[i] - ENDS_TOLERANCE <= gamma[i] <= hi[i] + ENDS_TOLERANCE:
+            raise ConfigurationError(
+                f"exposed length gamma_{i + 1} = {gamma[i]:.6g} m outside {what} "
+                f"[{lo[i]:.6g}, {hi[i]:.6g}] m")
 
 
 def joint_name(k: int) -> str:

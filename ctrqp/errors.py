@@ -60,6 +60,10 @@ class SolverNotAvailable(CtrqpError, ValueError):
     """A QP backend name is unknown or the backend is not installed."""
 
 
+class SceneError(CtrqpError, ValueError):
+    """A trajectory or an obstacle is malformed (shape, non-finite values, sizes)."""
+
+
 class ScenarioError(CtrqpError, ValueError):
     """A scenario (task) file is malformed: names the file, the key and the reason."""
 

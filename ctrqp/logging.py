@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from ctrqp.simulation import named_results
+from ctrqp.results import named_results
 
 __all__ = [
     "DEFAULT_ELLIPSOID_SCALE",

@@ -2,16 +2,20 @@
 
 :func:`plot_comparison` draws, for one or several controllers of one scenario:
 
-* (A) top view (x-y) and (B) side view (x-z) of the tip paths and the desired trajectory;
-  with obstacles also the obstacle clouds, the paths of the backbone point closest to them
-  (dotted) and, in (B), backbones along the run,
-* (C) the scenario's index and (D) the position error along the trajectory (and, with
-  obstacles, the backbone-obstacle distance),
-* (E) the joint velocities of each controller (rotations in rad/s on the left axis,
-  translations in mm/s on the right).
+* (A) top view (x-y) and (B) side view (x-z) of the tip paths with the desired trajectory on
+  top (equal aspect); with obstacles also the obstacle clouds, the paths of the backbone
+  point closest to them (dotted, "closest point") and, in (B), backbones along the run;
+* (C) the scenario's index (label and unit from :mod:`ctrqp.indices`), (D) the position
+  error on a log scale and, with obstacles, (E) the clearance to the obstacles;
+* one panel per controller of its joint velocities (rotations in rad/s, solid, left axis;
+  translations in mm/s, dashed, right axis).
 
-Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas, so no display and
-no global backend change are needed.
+The x axis of every time series is the time of the recorded state, ``(k + 1) dt`` (s);
+the trajectory's corners are grey vertical lines. Controllers whose results are identical to
+an earlier one's (e.g. the QP and TSGP when no inequality is active) are drawn dashed and
+labelled ``"qp (= tsgp)"``. Two shared legends sit outside the data, on the right:
+controllers above, joint velocities below them. Figures are built on
+:class:`matplotlib.figure.Figure` with the Agg canvas: no display, no global backend change.
 """
 
 from __future__ import annotations
@@ -21,25 +25,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ctrqp.simulation import named_results
+from ctrqp.indices import INDICES
+from ctrqp.results import SimulationResult, named_results
 
-__all__ = ["INDEX_LABELS", "plot_comparison", "save_figure"]
+__all__ = ["plot_comparison", "save_figure"]
 
-INDEX_LABELS = {
-    "vmi": r"tip VMI $\mu_v$",
-    "vmi_weighted": r"weighted tip VMI $\mu_v(J_w)$",
-    "oriented_vmi": r"oriented body VMI $\mu^d_{v}$ (closest point)",
-    "oriented_cmi": r"oriented compliance $\mu^d_c$ (m/N)",
-}
-
+MM = 1e3
 _COLORS = {"rr": "tab:red", "dls": "tab:blue", "tsgp": "tab:green", "qp": "tab:purple"}
 
 
 def _color(name: str, i: int) -> str:
     key = name.split(":")[0].lower()
-    if key in _COLORS and i < 10:
-        return _COLORS[key]
-    return f"C{i % 10}"
+    return _COLORS.get(key, f"C{(i + 4) % 10}")
 
 
 def _cloud(obstacles) -> np.ndarray | None:
@@ -51,10 +48,108 @@ def _cloud(obstacles) -> np.ndarray | None:
     return np.vstack(pts) if pts else None
 
 
+def _styles(items: list[tuple[str, SimulationResult]]) -> list[tuple[str, str, str]]:
+    """``(label, colour, line style)`` per controller; duplicates of an earlier result dashed."""
+    out = []
+    for n, (name, r) in enumerate(items):
+        twin = next((other for other, o in items[:n] if o.steps == r.steps and r.steps
+                     and np.allclose(o.tip, r.tip, rtol=0, atol=1e-9)), None)
+        label = name if twin is None else f"{name} (= {twin})"
+        out.append((label, _color(name, n), "-" if twin is None else "--"))
+    return out
+
+
+def _times(r: SimulationResult) -> np.ndarray:
+    return (np.arange(r.steps) + 1.0) * r.dt
+
+
+def _corners(ax, first: SimulationResult) -> None:
+    for c in first.corners:
+        ax.axvline((c + 1) * first.dt, color="0.85", lw=0.8, zorder=0)
+
+
+def _spatial(ax, items, styles, cloud, axes: tuple[int, int], title: str) -> None:
+    i, j = axes
+    first = items[0][1]
+    has_obs = cloud is not None and len(cloud) > 0
+    if has_obs:
+        ax.scatter(cloud[:, i] * MM, cloud[:, j] * MM, s=1, c="0.65", label="obstacle")
+    for (_, r), (label, color, ls) in zip(items, styles, strict=True):
+        if not r.steps:
+            continue
+        path = np.vstack([r.tip0, r.tip])
+        ax.plot(path[:, i] * MM, path[:, j] * MM, color=color, ls=ls, lw=1.4, label=label)
+        if r.has_obstacles and np.any(np.isfinite(r.closest_point)):
+            cp = r.closest_point
+            ax.plot(cp[:, i] * MM, cp[:, j] * MM, color=color, lw=0.9, ls=":",
+                    label="closest point" if j == 1 else None)
+        if has_obs and r.backbones and j == 2:
+            for bb in [*r.backbones[::max(1, r.steps // 6)], r.backbones[-1]]:
+                ax.plot(bb[:, i] * MM, bb[:, j] * MM, color=color, lw=0.5, alpha=0.35)
+    if first.steps:
+        tgt = first.target
+        ax.plot(tgt[:, i] * MM, tgt[:, j] * MM, color="k", ls=(0, (2, 2)), lw=0.9, zorder=5,
+                label="desired")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel(("y" if j == 1 else "z") + " (mm)")
+    ax.set_title(title)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+
+
+def _series(ax, items, styles, values, title: str, ylabel: str, *, log: bool = False) -> None:
+    for (_, r), (label, color, ls) in zip(items, styles, strict=True):
+        if r.steps:
+            ax.plot(_times(r), values(r), color=color, ls=ls, lw=1.2, label=label)
+    _corners(ax, items[0][1])
+    if log:
+        ax.set_yscale("log")
+    ax.set_title(title)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3, which="both" if log else "major")
+
+
+def _joint_velocities(ax, name: str, r: SimulationResult, first: SimulationResult):
+    """Draw one controller's joint velocities; returns the translation (right) axis."""
+    ax_b = ax.twinx()
+    nq = len(first.q0)
+    if r.steps:
+        t = _times(r)
+        for k in range(nq):
+            tube = k // 2 + 1
+            if k % 2 == 0:
+                ax.plot(t, r.qdot[:, k], lw=1.0, color=f"C{tube - 1}",
+                        label=rf"$\dot\alpha_{tube}$ (rad/s)")
+            else:
+                ax_b.plot(t, r.qdot[:, k] * MM, lw=1.0, ls="--", color=f"C{tube - 1}",
+                          label=rf"$\dot\beta_{tube}$ (mm/s)")
+    _corners(ax, first)
+    status = "" if r.completed else f" (stopped at step {r.steps})"
+    ax.set_title(f"{name}: joint velocities{status}", fontsize=9)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(r"$\dot\alpha$ (rad/s, solid)")
+    ax_b.set_ylabel(r"$\dot\beta$ (mm/s, dashed)")
+    ax.grid(alpha=0.3)
+    return ax_b
+
+
+def _legend(fig, axes, loc: str, ncol: int) -> None:
+    handles, labels = [], []
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab and not lab.startswith("_") and lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    if handles:
+        fig.legend(handles, labels, loc=loc, ncol=min(ncol, len(labels)), fontsize=8,
+                   frameon=False)
+
+
 def plot_comparison(results, *, obstacles=None, title: str | None = None,
                     controllers: Sequence[str] | None = None):
     """A :class:`matplotlib.figure.Figure` comparing ``results`` (a ``{name: result}`` map,
-    a list of results or a single :class:`~ctrqp.simulation.SimulationResult`)."""
+    a list of results or a single :class:`~ctrqp.results.SimulationResult`)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -64,107 +159,33 @@ def plot_comparison(results, *, obstacles=None, title: str | None = None,
     if not items:
         raise ValueError("nothing to plot: no results")
     first = items[0][1]
-    has_obs = any(r.has_obstacles for _, r in items)
-    ncols = max(4, len(items))
-    fig = Figure(figsize=(4.0 * ncols, 7.6), layout="constrained")
-    FigureCanvasAgg(fig)
-    gs = fig.add_gridspec(2, ncols)
-    ax_top = fig.add_subplot(gs[0, 0])
-    ax_side = fig.add_subplot(gs[0, 1])
-    ax_idx = fig.add_subplot(gs[0, 2])
-    ax_err = fig.add_subplot(gs[0, 3])
+    styles = _styles(items)
     cloud = _cloud(obstacles)
-    mm = 1e3
-
-    # (A), (B): tip paths
-    for ax, (i, j), label in ((ax_top, (0, 1), "top view"), (ax_side, (0, 2), "side view")):
-        if cloud is not None and len(cloud):
-            ax.scatter(cloud[:, i] * mm, cloud[:, j] * mm, s=1, c="0.6", label="obstacle")
-        tgt = first.target
-        if tgt is not None and len(tgt):
-            ax.plot(tgt[:, i] * mm, tgt[:, j] * mm, "k--", lw=1.0, label="desired")
-        for n, (name, r) in enumerate(items):
-            if not r.steps:
-                continue
-            path = np.vstack([r.tip0, r.tip])
-            ax.plot(path[:, i] * mm, path[:, j] * mm, color=_color(name, n), lw=1.3,
-                    label=name)
-            if r.has_obstacles and np.any(np.isfinite(r.closest_point)):
-                cp = r.closest_point
-                ax.plot(cp[:, i] * mm, cp[:, j] * mm, color=_color(name, n), lw=0.9,
-                        ls=":")
-            if has_obs and r.backbones and ax is ax_side:
-                for bb in [*r.backbones[::max(1, r.steps // 6)], r.backbones[-1]]:
-                    ax.plot(bb[:, i] * mm, bb[:, j] * mm, color=_color(name, n), lw=0.5,
-                            alpha=0.35)
-        if not has_obs:  # zoom on the tip paths
-            pts = np.vstack([np.vstack([r.tip0, r.tip]) for _, r in items if r.steps]
-                            + ([first.target] if first.target is not None
-                               and len(first.target) else []))
-            lo, hi = pts.min(axis=0) * mm, pts.max(axis=0) * mm
-            pad = np.maximum(0.08 * (hi - lo), 1.0)
-            ax.set_xlim(lo[i] - pad[i], hi[i] + pad[i])
-            ax.set_ylim(lo[j] - pad[j], hi[j] + pad[j])
-        ax.set_xlabel("x (mm)")
-        ax.set_ylabel(("y" if j == 1 else "z") + " (mm)")
-        ax.set_title(f"({'A' if ax is ax_top else 'B'}) {label}")
-        ax.set_aspect("equal", adjustable="datalim" if has_obs else "box")
-        ax.grid(alpha=0.3)
-    ax_top.legend(fontsize=7, loc="best")
-
-    # (C) index, (D) error (+ distance)
-    for n, (name, r) in enumerate(items):
-        if not r.steps:
-            continue
-        steps = np.arange(r.steps)
-        ax_idx.plot(steps, r.index, color=_color(name, n), lw=1.2, label=name)
-        ax_err.plot(steps, r.position_error * mm, color=_color(name, n), lw=1.2, label=name)
-    ax_idx.set_title("(C) " + INDEX_LABELS.get(first.index_name, first.index_name))
-    ax_idx.set_xlabel("step")
-    ax_err.set_title("(D) position error")
-    ax_err.set_xlabel("step")
-    ax_err.set_ylabel("mm")
-    for c in first.corners:
-        ax_err.axvline(c, color="0.8", lw=0.8, zorder=0)
-        ax_idx.axvline(c, color="0.8", lw=0.8, zorder=0)
+    has_obs = any(r.has_obstacles for _, r in items)
+    ntop = 5 if has_obs else 4
+    fig = Figure(figsize=(3.6 * ntop, 8.4), layout="constrained")
+    FigureCanvasAgg(fig)
+    rows = fig.add_gridspec(2, 1, height_ratios=[1.15, 1.0])
+    top_grid = rows[0].subgridspec(1, ntop)
+    bottom_grid = rows[1].subgridspec(1, len(items))
+    top = [fig.add_subplot(top_grid[0, k]) for k in range(ntop)]
+    bottom = [fig.add_subplot(bottom_grid[0, k]) for k in range(len(items))]
+    _spatial(top[0], items, styles, cloud, (0, 1), "(A) top view")
+    _spatial(top[1], items, styles, cloud, (0, 2), "(B) side view")
+    index = INDICES.get(first.index_name)
+    label = index.label if index else first.index_name
+    unit = index.unit if index else ""
+    _series(top[2], items, styles, lambda r: r.index, f"(C) {label}", unit or "(-)")
+    _series(top[3], items, styles, lambda r: np.maximum(r.position_error, 1e-9) * MM,
+            "(D) position error", "mm (log)", log=True)
     if has_obs:
-        ax_d = ax_err.twinx()
-        for n, (name, r) in enumerate(items):
-            if r.steps and r.has_obstacles:
-                ax_d.plot(np.arange(r.steps), r.obstacle_distance * mm, color=_color(name, n),
-                          ls=":", lw=1.2)
-        ax_d.axhline(0.0, color="k", lw=0.6)
-        ax_d.set_ylabel("obstacle distance (mm, dotted)")
-    for ax in (ax_idx, ax_err):
-        ax.grid(alpha=0.3)
-    ax_idx.legend(fontsize=7, loc="best")
-
-    # (E) joint velocities
-    nq = len(first.q0)
-    names = [f"{'α' if k % 2 == 0 else 'β'}{k // 2 + 1}" for k in range(nq)]
-    for n, (name, r) in enumerate(items[:ncols]):
-        ax = fig.add_subplot(gs[1, n])
-        ax_b = ax.twinx()
-        if r.steps:
-            steps = np.arange(r.steps)
-            for k in range(nq):
-                if k % 2 == 0:
-                    ax.plot(steps, r.qdot[:, k], lw=1.0, color=f"C{k // 2}", label=names[k])
-                else:
-                    ax_b.plot(steps, r.qdot[:, k] * mm, lw=1.0, ls="--", color=f"C{k // 2}",
-                              label=names[k])
-        for c in first.corners:
-            ax.axvline(c, color="0.8", lw=0.8, zorder=0)
-        status = "" if r.completed else f" (stopped at step {r.steps})"
-        ax.set_title(f"(E) {name} joint velocities{status}", fontsize=9)
-        ax.set_xlabel("step")
-        ax.set_ylabel("α-dot (rad/s, solid)")
-        ax_b.set_ylabel("β-dot (mm/s, dashed)")
-        ax.grid(alpha=0.3)
-        if n == 0:
-            h1, l1 = ax.get_legend_handles_labels()
-            h2, l2 = ax_b.get_legend_handles_labels()
-            ax.legend(h1 + h2, l1 + l2, fontsize=7, ncol=2, loc="best")
+        _series(top[4], items, styles, lambda r: r.obstacle_distance * MM, "(E) clearance",
+                "mm")
+        top[4].axhline(0.0, color="k", lw=0.7)
+    right = [_joint_velocities(ax, name, r, first)
+             for ax, (name, r) in zip(bottom, items, strict=True)]
+    _legend(fig, top[:2], "outside right upper", 1)
+    _legend(fig, [bottom[0], right[0]], "outside right lower", 1)
     fig.suptitle(title or f"{first.scenario}: {', '.join(k for k, _ in items)}")
     return fig
 

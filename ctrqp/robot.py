@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ctrqp.derivatives import Kinematics, kinematics_at
 from ctrqp.description import DEFAULT_MAX_STEP, ENDS_TOLERANCE, RobotDescription, Tube
@@ -32,7 +33,7 @@ class Robot(RobotDescription):
     :meth:`kinematics`.
     """
 
-    def solve(self, q: Sequence[float] | np.ndarray, wrench: Sequence[float] | None = None, *,
+    def solve(self, q: ArrayLike, wrench: ArrayLike | None = None, *,
               guess: Guess = None) -> Shape:
         """Solve the Cosserat-rod BVP (eqs. ode_kinematics .. boundary_definition) by shooting.
 
@@ -42,7 +43,7 @@ class Robot(RobotDescription):
         """
         return solve_shape(self, q, wrench, guess=guess)
 
-    def kinematics(self, q: Sequence[float] | np.ndarray, wrench: Sequence[float] | None = None,
+    def kinematics(self, q: ArrayLike, wrench: ArrayLike | None = None,
                    *, hessians: bool = False, points: Sequence[float] | None = None,
                    guess: Guess = None) -> Kinematics:
         """Shape, spatial Jacobian ``J``, compliance ``C`` (and with ``hessians`` their

@@ -15,9 +15,8 @@ matrix with ``np.diag`` where one is needed. ``W^-1/2`` is ``1 / sqrt(w)`` eleme
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ctrqp.errors import ConfigurationError, RobotDefinitionError
 
@@ -68,7 +67,7 @@ def _weights_and_slopes(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return arr, w, slope
 
 
-def joint_limit_weights(robot, q: Sequence[float] | np.ndarray) -> np.ndarray:
+def joint_limit_weights(robot, q: ArrayLike) -> np.ndarray:
     """Diagonal of the adaptive joint-limit weight ``W(q)`` of Section IV-A, shape ``(2 n,)``.
 
     Entries at the ``alpha_i`` positions are 1; the entry at ``beta_i`` is ``w_i`` evaluated on
@@ -83,7 +82,7 @@ def joint_limit_weights(robot, q: Sequence[float] | np.ndarray) -> np.ndarray:
     return diag
 
 
-def joint_limit_weights_derivative(robot, q: Sequence[float] | np.ndarray) -> np.ndarray:
+def joint_limit_weights_derivative(robot, q: ArrayLike) -> np.ndarray:
     """``dW[i, k] = d W_ii / d q_k`` of :func:`joint_limit_weights`, shape ``(2 n, 2 n)``.
 
     Analytic: ``gamma_i = beta_i + l_i - beta_{i+1} - l_{i+1}`` (``gamma_n = beta_n + l_n``),

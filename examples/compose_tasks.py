@@ -1,29 +1,48 @@
-"""Compose a task stack in Python (no task file) and compare RR with TSGP.
+"""Compose a task stack in Python and write the control loop by hand: RR against TSGP.
 
-Scenario 1 of the paper by hand: the tip goes round a 30 mm square; TSGP climbs the
-joint-limit weighted tip VMI in the null space of the tracking rows.
+Scenario 1 of the paper without a task file: the tip goes round a 30 mm square, one
+controller iteration of dt = 0.5 s per point; TSGP climbs the joint-limit weighted tip VMI in
+the null space of the tracking rows. The loop is the paper's (Section V)::
 
-    python examples/compose_tasks.py [--rrd square.rrd] [--plot square.png]
+    cfg = Configuration(robot, q0)
+    for target in square.points:
+        tip.set_target(target)                  # re-target the tracking task
+        out = solver.solve(cfg, stack, dt)      # q-dot from the stack at cfg
+        cfg = cfg.integrate(out.qdot, dt)       # the next state, same equilibrium branch
+
+    python examples/compose_tasks.py
 """
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
 import ctrqp
-from ctrqp.simulation import Trajectory, simulate
-from ctrqp.solvers import RR, TSGP
-from ctrqp.tasks import JointLimits, Manipulability, TipPosition
+from ctrqp import manipulability as mu
+from ctrqp.scene import Trajectory
+from ctrqp.solvers import RR, TSGP, Solver
+from ctrqp.tasks import JointLimits, Manipulability, Task, TipPosition
+from ctrqp.weights import joint_limit_weights
+
+DT = 0.5
+
+
+def run(robot, q0, square: Trajectory, solver: Solver, stack: list[Task]) -> dict:
+    """The loop, recording the position error and the weighted tip VMI after each step."""
+    tip = stack[0]
+    cfg = ctrqp.Configuration(robot, q0)
+    errors, vmis = [], []
+    for target in square.points:
+        tip.set_target(target)
+        out = solver.solve(cfg, stack, DT)
+        cfg = cfg.integrate(out.qdot, DT)
+        errors.append(float(np.linalg.norm(cfg.tip - target)))
+        kin = cfg.kinematics()
+        vmis.append(mu.vmi(kin.Jp, w=joint_limit_weights(robot, cfg.q)).value)
+    return {"position_error": np.array(errors), "vmi_weighted": np.array(vmis)}
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rrd", help="write a rerun recording")
-    parser.add_argument("--plot", help="write a figure")
-    args = parser.parse_args(argv)
-
     robot = ctrqp.paper_robot()
     q0 = robot.q_from(alpha=np.deg2rad([72.0, -156.0, -157.0]), gamma=[0.110, 0.073, 0.042])
     p0 = robot.solve(q0).tip_position
@@ -32,31 +51,15 @@ def main(argv=None) -> dict:
     corners = [p0, p0 + side * e1, p0 + side * (e1 + e2), p0 + side * e2]
     square = Trajectory.polyline(corners, points_per_segment=25, closed=True)
 
-    def stack(with_vmi: bool):
-        tasks = [TipPosition(gain=1.0), JointLimits(robot)]
-        if with_vmi:  # adaptive gain: null-space motion = 2 x the tracking motion (W-norm)
-            tasks.append(Manipulability("vmi", weighted=True, gain=20.0, adaptive=2.0))
-        return tasks
-
-    results = {
-        "rr": simulate(robot, q0, square, stack(False), RR(), controller="rr",
-                       scenario="square (python)"),
-        "tsgp": simulate(robot, q0, square, stack(True), TSGP(), controller="tsgp",
-                         scenario="square (python)"),
-    }
-    for name, res in results.items():
-        m = res.metrics()
-        print(f"{name:5s} max error {m['max_position_error'] * 1e3:7.3f} mm   weighted VMI "
-              f"min {m['min_index']:.2e} mean {m['mean_index']:.2e}   peak |q-dot| "
-              f"{m['peak_joint_speed']:.3f}")
-    if args.rrd:
-        from ctrqp.logging import record
-
-        print("wrote", record(results, args.rrd))
-    if args.plot:
-        from ctrqp.plotting import plot_comparison, save_figure
-
-        print("wrote", save_figure(plot_comparison(results), args.plot))
+    rr_stack: list[Task] = [TipPosition(), JointLimits(robot)]
+    # adaptive gain: null-space motion = 2 x the tracking motion (W-norm), capped at 20
+    tsgp_stack: list[Task] = [TipPosition(), JointLimits(robot),
+                              Manipulability("vmi", weighted=True, gain=20.0, adaptive=2.0)]
+    results = {"rr": run(robot, q0, square, RR(), rr_stack),
+               "tsgp": run(robot, q0, square, TSGP(), tsgp_stack)}
+    for name, rec in results.items():
+        print(f"{name:5s} max error {rec['position_error'].max() * 1e3:7.3f} mm   weighted "
+              f"VMI min {rec['vmi_weighted'].min():.2e} mean {rec['vmi_weighted'].mean():.2e}")
     return results
 
 

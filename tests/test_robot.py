@@ -201,8 +201,25 @@ def test_strict_gamma_limits(robot, k, value):
 
 
 def test_strict_gamma_limits_are_inclusive(robot):
-    q = robot.q_from([0.0, 0.0, 0.0], [0.01, 0.2, 0.01], strict=True)
+    _, hi = robot.gamma_bounds
+    np.testing.assert_allclose(hi, [0.2, 0.15, 0.15])  # gamma_2 <= l_2 - l_3 (base order)
+    q = robot.q_from([0.0, 0.0, 0.0], [0.01, 0.15, 0.01], strict=True)
     robot.check_q(q, strict=True)
+
+
+def test_strict_check_keeps_the_base_order(robot):
+    q = robot.q_from([0.0, 0.0, 0.0], [0.01, 0.2, 0.01])  # beta_2 > beta_3
+    with pytest.raises(ConfigurationError, match="bases out of order: beta_2"):
+        robot.check_q(q, strict=True)
+    free = Robot(robot.tubes, ordered_bases=False)
+    free.check_q(q, strict=True)
+    assert free.gamma_bounds[1].tolist() == [0.2, 0.2, 0.2]
+
+
+def test_random_q_stays_in_the_joint_space(robot):
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        robot.check_q(robot.random_q(rng), strict=True)
 
 
 def test_q_from_rejects_bad_inputs(robot):

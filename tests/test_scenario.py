@@ -12,8 +12,9 @@ import pytest
 
 import ctrqp
 from ctrqp.errors import ScenarioError
-from ctrqp.scenario import load_scenario, parse_scenario, task_types
-from ctrqp.simulation import Cuboid, PointCloud
+from ctrqp.scenario import load_scenario, parse_scenario
+from ctrqp.scene import Cuboid, PointCloud
+from ctrqp.tasks import task_types
 
 TASKS = Path(__file__).resolve().parents[1] / "tasks"
 SHIPPED = ("square", "obstacle", "load")

@@ -100,17 +100,18 @@ def test_result_json_round_trip(robot, start, tmp_path):
     assert back.metrics() == {**res.metrics(), "wall_time": back.wall_time}
 
 
-class FailingSolver:
+class FailingSolver(RR):
     """Answers like RR, then gives up at step ``at``."""
 
     def __init__(self, at: int):
-        self.at, self.calls, self.rr = at, 0, RR()
+        super().__init__()
+        self.at, self.calls = at, 0
 
-    def solve(self, kin, stack, dt):
+    def solve(self, state, stack, dt):
         if self.calls == self.at:
             raise NoSolutionFound("singular rows (test)")
         self.calls += 1
-        return self.rr.solve(kin, stack, dt)
+        return super().solve(state, stack, dt)
 
 
 def test_failed_step_keeps_the_partial_result(robot, start):
@@ -243,7 +244,7 @@ def test_obstacle_claims(obstacle):
     avoidance threshold."""
     scn, r = obstacle
     threshold = next(t.options["threshold"] for t in scn.tasks
-                     if t.type == "obstacle_avoidance")
+                     if t.kind == "obstacle_avoidance")
     m = {k: v.metrics() for k, v in r.items()}
     assert m["tsgp"]["min_obstacle_distance"] > 0.0
     for other in ("rr", "dls"):
@@ -281,9 +282,9 @@ def test_examples_run(script, capsys):
     out = capsys.readouterr().out
     assert out
     if script == "compose_tasks.py":
-        m = {k: r.metrics() for k, r in results.items()}
-        assert m["tsgp"]["max_position_error"] < m["rr"]["max_position_error"]
-        assert m["tsgp"]["mean_index"] > m["rr"]["mean_index"]
+        rr, tsgp = results["rr"], results["tsgp"]
+        assert tsgp["position_error"].max() < rr["position_error"].max()
+        assert tsgp["vmi_weighted"].mean() > rr["vmi_weighted"].mean()
     else:
         qp = next(r for k, r in results.items() if k.startswith("qp"))
-        assert qp.completed
+        assert qp["stopped"] is None and qp["steps"] == 20

@@ -480,23 +480,35 @@ def test_nan_inputs_raise(solver):
         solver.solve(synthetic_kin(), [Fixed(grad=np.full(6, np.nan), gain=1.0)], 0.1)
 
 
-def test_duck_typed_tasks():
-    """The protocol needs no base class: any object with some of the methods works."""
+def test_tasks_must_follow_the_contract():
+    """A stack is a non-empty list of Task objects: anything else is named with its
+    position (None, a number or a dict used to give q-dot = 0 silently)."""
+    rows = Fixed(A=np.eye(6)[:2], b=np.array([1.0, -1.0]))
+    for bad in (None, 3.0, {"equality": None}, object()):
+        for solver in (TSGP(), RR(), DLS(), QP()):
+            with pytest.raises(TaskDefinitionError, match="entry 1 is not a task"):
+                solver.solve(synthetic_kin(), [rows, bad], 0.1)
+    with pytest.raises(TaskDefinitionError, match="empty"):
+        TSGP().solve(synthetic_kin(), [], 0.1)
+    with pytest.raises(TaskDefinitionError, match="list of tasks"):
+        TSGP().solve(synthetic_kin(), rows, 0.1)
 
-    class Rows:
+
+def test_base_class_defaults_give_nothing():
+    """A Task subclass overrides what it provides; the defaults add nothing."""
+
+    class Rows(Task):
         def equality(self, kin, dt):
             return Equality(np.eye(6)[:2], np.array([1.0, -1.0]))
 
-    class Bounds:
-        name = "box"
-
+    class Bounds(Task):
         def inequality(self, kin, dt):
             return Inequality(lb=np.full(6, -0.5), ub=np.full(6, 0.5))
 
-    stack = [Rows(), Bounds()]
+    stack = [Rows(name="rows"), Bounds(name="box")]
     r = TSGP().solve(synthetic_kin(), stack, 0.1)
     np.testing.assert_allclose(r, [1, -1, 0, 0, 0, 0], atol=1e-15)
-    assert r.active == ("task0:row0", "task0:row1")
+    assert r.active == ("rows:row0", "rows:row1")
     assert set(r.violated) == {"box:alpha_1_max", "box:beta_1_min"}
     with pytest.raises(NoSolutionFound):
         QP().solve(synthetic_kin(), stack, 0.1)

@@ -160,7 +160,8 @@ def test_prepare_gathers_points_and_hessians(robot):
     assert not kin.hessians
     kin = prepare(robot, q, [*stack, Manipulability("vmi")], guess=kin.shape)
     assert kin.hessians
-    assert stack_points(kin.shape, [object()]) == []  # duck-typed tasks may lack points()
+    with pytest.raises(TaskDefinitionError, match="entry 0 is not a task"):
+        stack_points(kin.shape, [object()])
 
 
 # --------------------------------------------------------------------------- joint limits

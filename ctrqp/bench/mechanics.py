@@ -48,7 +48,7 @@ def sample_configurations(samples: int, seed: int, *, loaded: bool):
     other one with a tip wrench up to 0.25 N / 5e-3 N m; only configurations that solve."""
     robot = paper_robot()
     rng = np.random.default_rng(seed)
-    out = []
+    out: list[tuple[np.ndarray, np.ndarray]] = []
     while len(out) < samples:
         q = robot.random_q(rng)
         w = np.zeros(6)
@@ -125,7 +125,7 @@ def fk(samples: int = 100, seed: int = 0, json_path: str | None = None, quiet: b
                        ("rhs_evaluations_warm", "RHS evals, warm"),
                        ("warm_iterations", "Newton iters, warm"),
                        ("tip_error_m", "tip error vs DOP853 (m)")]:
-        s = result[key]
+        s: dict = result[key]  # type: ignore[assignment]
         lines.append(f"{label:24}" + "".join(f"{s[k]:>10.3g}" for k in ("median", "p10", "p90",
                                                                         "max")))
     return _emit(result, lines, json_path, quiet)
@@ -236,12 +236,12 @@ def hessian(samples: int = 1000, seed: int = 0, json_path: str | None = None,
               "subset": min(subset, len(rows)), "workers": workers, "wall_s": wall,
               "hessian_set_ms": _stats(t_set * 1e3), "fk_warm_ms": _stats(t_fk * 1e3),
               "hessian_set_rhs_evaluations": _stats(ev_set), "columns": {}}
-    hs = result["hessian_set_ms"]
+    hs = _stats(t_set * 1e3)
     lines = [f"ctrqp bench hessian: {len(rows)} random configurations (seed {seed}), "
              f"{workers} worker(s), wall {wall:.1f} s",
              f"Hessian set per control step (FK warm + J + C + dJ + dC, default grid, single "
              f"thread): median {hs['median']:.3g} ms, p10 {hs['p10']:.3g}, p90 {hs['p90']:.3g}"
-             f" (FK part median {result['fk_warm_ms']['median']:.3g} ms)"]
+             f" (FK part median {_stats(t_fk * 1e3)['median']:.3g} ms)"]
     if result["subset"]:
         lines += _table3(result, rows)
     return _emit(result, lines, json_path, quiet)

@@ -36,7 +36,7 @@ def _stats(values) -> dict:
 
 
 def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 0.5,
-               progress=None) -> dict:
+               progress=None) -> dict:  # long: sampling, warm-up and timing in one place
     """Time ``samples`` control steps of the paper robot for TSGP and each QP backend.
 
     Each sample draws a configuration (exposed lengths 30..150 mm, any rotations), solves it
@@ -54,22 +54,22 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
     """
     import qpsolvers
 
-    import ctrqp
     from ctrqp.errors import ConvergenceError, CtrqpError
+    from ctrqp.robot import paper_robot
     from ctrqp.solvers import QP, TSGP
     from ctrqp.tasks import JointLimits, Manipulability, TipPosition, prepare
 
     if not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ValueError(f"samples must be a positive integer, got {samples!r}")
-    robot = ctrqp.paper_robot()
+    robot = paper_robot()
     rng = np.random.default_rng(seed)
     names = list(qpsolvers.available_solvers if backends is None else backends)
     solvers = [TSGP()] + [QP(name) for name in names]
     tip = TipPosition(None)
     stack = [tip, JointLimits(robot), Manipulability("vmi", gain=2.0, adaptive=True,
                                                      weighted=True)]
-    times = {s.name: {"step": [], "kinematics": [], "solve": [], "backend": []}
-             for s in solvers}
+    times: dict[str, dict[str, list[float]]] = {
+        s.name: {"step": [], "kinematics": [], "solve": [], "backend": []} for s in solvers}
     failures = {s.name: 0 for s in solvers}
     skipped = 0
 

@@ -1,18 +1,24 @@
 """Redundancy-resolution solvers (paper Sections IV-V): RR, DLS, TSGP and the QP form.
 
-Every solver has ``solve(kin, stack, dt) -> SolverResult``; the result behaves as the
-``q-dot`` array and carries a report (active rows, residual, gain alpha, timings).
+Every solver has ``solve(configuration or kinematics, stack, dt) -> SolverResult``; the result
+behaves as the ``q-dot`` array and carries a report (active rows, residual, gain alpha,
+timings). Solvers are registered by name (:mod:`ctrqp.solvers.registry`) for
+:func:`make_solver`, task files and the command line.
 
 Example::
 
-    qdot = TSGP().solve(kin, stack, dt=0.5)
-    qdot = QP("proxqp").solve(kin, stack, dt=0.5)   # the same q-dot if nothing is active
-    q = q + 0.5 * qdot                              # results act as arrays
+    qdot = TSGP().solve(cfg, stack, dt=0.5)
+    qdot = QP("proxqp").solve(cfg, stack, dt=0.5)   # the same q-dot if nothing is active
+    cfg = cfg.integrate(qdot, 0.5)                 # results act as arrays
 """
 
-from ctrqp.solvers.base import Solver, TaskProblem, build_problem
+import qpsolvers
+
+from ctrqp.solvers.base import Solver
 from ctrqp.solvers.dls import DLS
+from ctrqp.solvers.problem import TaskProblem, build_problem
 from ctrqp.solvers.qp import DEFAULT_SETTINGS, PREFERRED_BACKENDS, QP, default_backend
+from ctrqp.solvers.registry import SOLVERS, make_solver, parse_spec, solver_options
 from ctrqp.solvers.result import SolverResult
 from ctrqp.solvers.rr import RR
 from ctrqp.solvers.tsgp import TSGP
@@ -23,6 +29,7 @@ __all__ = [
     "PREFERRED_BACKENDS",
     "QP",
     "RR",
+    "SOLVERS",
     "TSGP",
     "Solver",
     "SolverResult",
@@ -31,31 +38,11 @@ __all__ = [
     "build_problem",
     "default_backend",
     "make_solver",
+    "parse_spec",
+    "solver_options",
 ]
 
 
 def available_backends() -> list[str]:
     """The installed qpsolvers backends (``qpsolvers.available_solvers``)."""
-    import qpsolvers
-
     return list(qpsolvers.available_solvers)
-
-
-def make_solver(spec: str, **options) -> Solver:
-    """A solver from a short name: ``"rr"``, ``"dls"``, ``"tsgp"``, ``"qp"`` or
-    ``"qp:<backend>"`` (keyword ``options`` go to the constructor)."""
-    from ctrqp.errors import SolverNotAvailable
-
-    key = str(spec).strip().lower()
-    if key == "rr":
-        return RR(**options)
-    if key == "dls":
-        return DLS(**options)
-    if key == "tsgp":
-        return TSGP(**options)
-    if key == "qp":
-        return QP(**options)
-    if key.startswith("qp:"):
-        return QP(key[3:], **options)
-    raise SolverNotAvailable(f"unknown controller {spec!r}: use rr, dls, tsgp, qp or "
-                             f"qp:<backend> with a backend in {available_backends()}")

@@ -7,12 +7,15 @@ import time
 import numpy as np
 
 from ctrqp.errors import NoSolutionFound
-from ctrqp.solvers.base import Solver, check_condition
+from ctrqp.solvers.base import Solver
+from ctrqp.solvers.projection import check_condition
+from ctrqp.solvers.registry import register_solver
 from ctrqp.tasks.base import check_positive
 
 __all__ = ["DLS"]
 
 
+@register_solver("dls")
 class DLS(Solver):
     """Eq. DLS_controller: ``q-dot = (J^T W_t J + W_D + W_J)^-1 J^T W_t xi_d``, the minimiser
     of ``(J q-dot - xi_d)^T W_t (J q-dot - xi_d) + q-dot^T (W_D + W_J) q-dot``.

@@ -24,7 +24,10 @@ import qpsolvers
 import scipy.sparse as sp
 
 from ctrqp.errors import NoSolutionFound, SolverNotAvailable
-from ctrqp.solvers.base import Solver, TaskProblem, check_condition, objective_gains, projection
+from ctrqp.solvers.base import Solver
+from ctrqp.solvers.problem import TaskProblem
+from ctrqp.solvers.projection import check_condition, objective_gains, projection
+from ctrqp.solvers.registry import register_solver
 from ctrqp.tasks.base import check_positive
 
 __all__ = ["DEFAULT_SETTINGS", "PREFERRED_BACKENDS", "QP", "default_backend", "known_backends"]
@@ -88,6 +91,7 @@ def default_backend() -> str:
                              "solvers]); qpsolvers.available_solvers is empty")
 
 
+@register_solver("qp")
 class QP(Solver):
     """Solve the stack as a QP with the ``qpsolvers`` backend ``solver`` (default: the first
     installed of :data:`PREFERRED_BACKENDS`).
@@ -123,6 +127,11 @@ class QP(Solver):
         self.active_tol = check_positive(active_tol, "active_tol")
         self.max_condition = check_condition(max_condition, "max_condition")
         self.sparse = solver in _SPARSE
+
+    @classmethod
+    def from_spec(cls, argument: str, **options) -> QP:
+        """``qp`` (the default backend) or ``qp:<backend>``."""
+        return cls(argument or options.pop("solver", None), **options)
 
     def __repr__(self) -> str:
         return f"QP({self.backend!r})"

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import time
 
-from ctrqp.solvers.base import Solver, check_condition, projection
+from ctrqp.solvers.base import Solver
+from ctrqp.solvers.projection import check_condition, projection
+from ctrqp.solvers.registry import register_solver
 
 __all__ = ["RR"]
 
 
+@register_solver("rr")
 class RR(Solver):
     """``q-dot = W^-1 J^T (J W^-1 J^T)^-1 xi_d`` (eq. primary_task), the solution of
     eq. primary_opt. ``J`` / ``xi_d`` are the stacked equality rows, ``W`` the stack's weight

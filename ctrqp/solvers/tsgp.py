@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import time
 
-from ctrqp.solvers.base import Solver, check_condition, objective_gains, projection
+from ctrqp.solvers.base import Solver
+from ctrqp.solvers.projection import check_condition, objective_gains, projection
+from ctrqp.solvers.registry import register_solver
 
 __all__ = ["TSGP"]
 
 
+@register_solver("tsgp")
 class TSGP(Solver):
     """Eq. GPM_equation:
 

@@ -1,21 +1,24 @@
 """Task objects for redundancy resolution (paper Section IV), in the style of pink / mink.
 
-A stack is a list of tasks; :func:`prepare` solves the shape and computes the kinematics the
-stack needs, and a solver of :mod:`ctrqp.solvers` turns ``(kin, stack, dt)`` into ``q-dot``.
-See :mod:`ctrqp.tasks.base` for the protocol.
+A stack is a list of :class:`Task` objects (see :mod:`ctrqp.tasks.base` for the contract
+and what ``gain`` means); a solver of :mod:`ctrqp.solvers` turns ``(configuration, stack,
+dt)`` into ``q-dot``, computing exactly the kinematics the stack needs
+(:func:`stack_kinematics`).
 
 Example::
 
     robot = ctrqp.paper_robot()
+    cfg = Configuration(robot, q)
     stack = [TipPosition(target), JointLimits(robot), Manipulability("vmi", gain=0.5)]
-    kin = prepare(robot, q, stack)              # shape, J, Hessians, body points
-    qdot = TSGP().solve(kin, stack, dt=0.5)     # or QP("daqp"), RR(), DLS()
+    qdot = TSGP().solve(cfg, stack, dt=0.5)     # or QP("daqp"), RR(), DLS()
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
+from ctrqp.configuration import Configuration
+from ctrqp.derivatives import Kinematics
 from ctrqp.tasks.base import (
     POINT_TOLERANCE,
     AdaptiveGain,
@@ -24,6 +27,8 @@ from ctrqp.tasks.base import (
     Inequality,
     Objective,
     Task,
+    check_stack,
+    task_types,
 )
 from ctrqp.tasks.body import BodyVelocity
 from ctrqp.tasks.joint_limits import JointLimits
@@ -33,6 +38,7 @@ from ctrqp.tasks.tip import TipPosition
 from ctrqp.tasks.velocity_limits import VelocityLimits
 
 __all__ = [
+    "POINT_TOLERANCE",
     "AdaptiveGain",
     "BodyPoint",
     "BodyVelocity",
@@ -46,38 +52,46 @@ __all__ = [
     "Task",
     "TipPosition",
     "VelocityLimits",
+    "check_stack",
+    "merge_points",
     "needs_hessians",
     "prepare",
+    "stack_kinematics",
     "stack_points",
+    "task_types",
 ]
 
 
-def needs_hessians(stack: Sequence) -> bool:
+def needs_hessians(stack: Sequence[Task]) -> bool:
     """Whether any task of the stack needs the q-derivatives of the Jacobians."""
-    return any(bool(getattr(task, "needs_hessians", False)) for task in stack)
+    return any(task.needs_hessians for task in check_stack(stack))
 
 
-def stack_points(shape, stack: Sequence) -> list[float]:
+def stack_points(shape, stack: Sequence[Task]) -> list[float]:
     """Sorted union of the body points every task of ``stack`` asks for at ``shape``
     (arc lengths within :data:`POINT_TOLERANCE` merged)."""
-    pts: list[float] = []
-    for task in stack:
-        fn = getattr(task, "points", None)
-        if fn is not None:
-            pts.extend(float(s) for s in fn(shape))
+    return merge_points(s for task in check_stack(stack) for s in task.points(shape))
+
+
+def merge_points(points) -> list[float]:
+    """Sorted arc lengths with those within :data:`POINT_TOLERANCE` merged."""
     merged: list[float] = []
-    for s in sorted(pts):
+    for s in sorted(float(x) for x in points):
         if not merged or s - merged[-1] > POINT_TOLERANCE:
             merged.append(s)
     return merged
 
 
-def prepare(robot, q, stack: Sequence, wrench=None, guess=None):
-    """Solve the shape at ``q`` (under the tip ``wrench``, warm-started from ``guess``) and
-    compute the kinematics ``stack`` needs: every task's body points, and the Hessians if any
-    task needs them. Returns a :class:`ctrqp.derivatives.Kinematics`."""
-    from ctrqp.derivatives import kinematics_at
+def stack_kinematics(cfg: Configuration, stack: Sequence[Task],
+                     extra_points: Sequence[float] = ()) -> Kinematics:
+    """The kinematics ``stack`` needs at ``cfg`` -- every task's body points (and
+    ``extra_points``), and the Hessians if a task needs them -- from the configuration's
+    cache when it has them."""
+    points = merge_points([*stack_points(cfg.shape, stack), *extra_points])
+    return cfg.kinematics(hessians=needs_hessians(stack), points=points)
 
-    shape = robot.solve(q, wrench, guess=guess)
-    return kinematics_at(shape, hessians=needs_hessians(stack),
-                         points=stack_points(shape, stack))
+
+def prepare(robot, q, stack: Sequence[Task], wrench=None, guess=None) -> Kinematics:
+    """The kinematics ``stack`` needs at ``q`` (alias of the 0.1 API, kept for scripts:
+    ``stack_kinematics(Configuration(robot, q, wrench, guess=guess), stack)``)."""
+    return stack_kinematics(Configuration(robot, q, wrench, guess=guess), stack)

@@ -1,11 +1,13 @@
-"""Task protocol: the small typed results tasks return, the base class and its helpers.
+"""The task contract: the base class every task derives from and the small typed results
+tasks return.
 
-A task is an object with a ``name`` and any of the following (every method is optional; the
-base class returns ``None`` / ``[]`` for the ones a task does not override):
+A task is a :class:`Task` with a ``name`` and any of the following (the base class returns
+``None`` / ``[]`` for the ones a task does not override):
 
 ``points(shape) -> list[float]``
-    Arc lengths of the body points whose Jacobians the task needs. The caller computes the
-    kinematics with the union of every task's points (:func:`ctrqp.tasks.prepare`).
+    Arc lengths of the body points whose Jacobians the task needs. A solver given a
+    :class:`~ctrqp.configuration.Configuration` computes the kinematics with the union of
+    every task's points (:func:`ctrqp.tasks.stack_kinematics`).
 ``needs_hessians``
     ``True`` when the task needs ``dJ/dq`` (manipulability gradients).
 ``equality(kin, dt) -> Equality | None``
@@ -16,8 +18,21 @@ base class returns ``None`` / ``[]`` for the ones a task does not override):
 ``objective(kin) -> Objective | None``
     A performance-index gradient ``grad mu`` and a gain ``alpha`` (eq. GPM_equation).
 ``inequality(kin, dt) -> Inequality | None``
-    Rows ``G q-dot <= h`` and bounds ``lb <= q-dot <= ub``; only the QP solver honours them
-    exactly, the closed-form solvers report them as violated.
+    Rows ``G q-dot <= h`` and bounds ``lb <= q-dot <= ub``.
+
+**Gain.** Every task's ``gain`` means one thing: the multiplier on what the task asks for in
+one step. A task that yields rows asks, at gain 1, for the velocity that closes its error (or
+the remaining distance to a limit) in one step ``dt`` to first order, so at gain ``g`` it
+closes the fraction ``g`` of it per step (``gain`` in (0, 1]); an objective asks for the
+null-space motion ``W^-1 grad mu`` per unit gain, so its gain is the ``alpha`` of eq.
+GPM_equation (its sign says whether the index is increased or decreased).
+
+**Task files.** A task class is available in task files under its :attr:`Task.type_name`
+(the registry is :func:`task_types`); :attr:`Task.file_inputs` names the constructor
+arguments a scenario fills in itself (the robot, the obstacle cloud, the target).
+
+**Trajectories.** Tasks that follow the trajectory (:attr:`Task.tracks_trajectory`) are
+re-targeted every step through :meth:`Task.set_target`, and only through it.
 
 Tasks look up their body point's Jacobian in the kinematics by arc length with
 :meth:`Task.body_point`.
@@ -26,12 +41,13 @@ Tasks look up their body point's Jacobian in the kinematics by arc length with
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from ctrqp.errors import ConfigurationError, TaskDefinitionError
+from ctrqp.configuration import POINT_TOLERANCE, BodyPoint, body_point, check_dt
+from ctrqp.errors import TaskDefinitionError
 
 if TYPE_CHECKING:
     from ctrqp.derivatives import Kinematics
@@ -45,10 +61,10 @@ __all__ = [
     "Inequality",
     "Objective",
     "Task",
+    "check_dt",
+    "check_stack",
+    "task_types",
 ]
-
-#: Two arc lengths closer than this (m) name the same body point.
-POINT_TOLERANCE = 1e-9
 
 
 def _float_array(value, name: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
@@ -185,37 +201,21 @@ class Objective:
         object.__setattr__(self, "gain", float(self.gain))
 
 
-@dataclass(frozen=True)
-class BodyPoint:
-    """Kinematics of one body point, looked up by arc length (see :meth:`Task.body_point`).
-
-    ``J`` (6 x 2n spatial twist Jacobian), ``Jp`` (3 x 2n, ``dp/dq``), ``dJ`` / ``dJp`` their
-    q-derivatives (``None`` without Hessians).
-    """
-
-    s: float
-    position: np.ndarray
-    rotation: np.ndarray
-    J: np.ndarray
-    Jp: np.ndarray
-    dJ: np.ndarray | None = field(default=None, repr=False)
-    dJp: np.ndarray | None = field(default=None, repr=False)
-
-    @property
-    def tangent(self) -> np.ndarray:
-        """Backbone tangent ``R e3``."""
-        return self.rotation[:, 2].copy()
-
-
 class Task:
-    """Base class of the task objects: a name, validation helpers and protocol defaults.
+    """Base class of the task objects: a name, the protocol defaults and helpers.
 
     Subclasses override whichever of :meth:`points`, :meth:`equality`, :meth:`weight`,
     :meth:`objective` and :meth:`inequality` they provide.
     """
 
     #: Whether the task needs the q-derivatives of the Jacobians.
-    needs_hessians: bool = False
+    needs_hessians: ClassVar[bool] = False
+    #: The task's type in task files (``[[tasks]] type = ...``); ``None``: not in files.
+    type_name: ClassVar[str | None] = None
+    #: Constructor arguments a scenario fills in (``"robot"``, ``"obstacles"``, ``"target"``).
+    file_inputs: ClassVar[tuple[str, ...]] = ()
+    #: Whether the task follows the trajectory (re-targeted with :meth:`set_target`).
+    tracks_trajectory: ClassVar[bool] = False
 
     def __init__(self, *, name: str) -> None:
         if not isinstance(name, str) or not name:
@@ -224,6 +224,12 @@ class Task:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r})"
+
+    def set_target(self, target) -> None:
+        """Move the task's target to the trajectory point ``target`` (m); only tasks with
+        :attr:`tracks_trajectory` have one."""
+        raise TaskDefinitionError(f"task {self.name!r} ({type(self).__name__}) does not follow "
+                                  "a trajectory")
 
     # ------------------------------------------------------------------ protocol defaults
     def points(self, shape: Shape) -> list[float]:
@@ -253,31 +259,9 @@ class Task:
 
     @staticmethod
     def body_point(kin: Kinematics, s: float) -> BodyPoint:
-        """Kinematics of the body point at arc length ``s`` (m).
-
-        Looks ``s`` up among ``kin.points`` (within :data:`POINT_TOLERANCE`); the tip
-        ``s = s_e,1`` is also found when it was not requested. Raises
-        :class:`ConfigurationError` when the kinematics lack that point (compute them with
-        :func:`ctrqp.tasks.prepare`, or pass ``points=[s]``).
-        """
-        s = float(s)
-        pts = np.asarray(kin.points)
-        if pts.size:
-            j = int(np.argmin(np.abs(pts - s)))
-            if abs(pts[j] - s) <= POINT_TOLERANCE:
-                return BodyPoint(
-                    s=float(pts[j]), position=kin.point_positions[j],
-                    rotation=kin.point_rotations[j], J=kin.point_J[j], Jp=kin.point_Jp[j],
-                    dJ=None if kin.point_dJ is None else kin.point_dJ[j],
-                    dJp=None if kin.point_dJp is None else kin.point_dJp[j])
-        if abs(kin.shape.length - s) <= POINT_TOLERANCE:
-            tip = kin.shape.tip
-            return BodyPoint(s=kin.shape.length, position=tip[:3, 3].copy(),
-                             rotation=tip[:3, :3].copy(), J=kin.J, Jp=kin.Jp, dJ=kin.dJ,
-                             dJp=kin.dJp)
-        raise ConfigurationError(
-            f"the kinematics have no body point at s = {s:.9g} m (points: {pts.tolist()}); "
-            "compute them with ctrqp.tasks.prepare(...) or kinematics(..., points=[s])")
+        """Kinematics of the body point at arc length ``s`` (m), see
+        :func:`ctrqp.configuration.body_point`."""
+        return body_point(kin, s)
 
 
 # ---------------------------------------------------------------------- validation helpers
@@ -324,12 +308,40 @@ def check_vector(value, name: str, size: int, *, unit: bool = False) -> np.ndarr
     return arr
 
 
-def check_dt(dt) -> float:
-    """A finite time step > 0 (s)."""
-    try:
-        x = float(dt)
-    except (TypeError, ValueError):
-        raise ConfigurationError(f"dt must be a number of seconds, got {dt!r}") from None
-    if not (math.isfinite(x) and x > 0.0):
-        raise ConfigurationError(f"dt must be finite and > 0 s, got {dt!r}")
-    return x
+def task_types() -> dict[str, type[Task]]:
+    """The task registry: every :class:`Task` subclass with a :attr:`~Task.type_name`, by that
+    name (subclasses defined anywhere, once their module is imported)."""
+    out: dict[str, type[Task]] = {}
+    todo = list(Task.__subclasses__())
+    while todo:
+        cls = todo.pop()
+        todo.extend(cls.__subclasses__())
+        if cls.type_name is not None:
+            if cls.type_name in out and out[cls.type_name] is not cls:
+                raise TaskDefinitionError(
+                    f"task type {cls.type_name!r} is claimed by {out[cls.type_name].__name__} "
+                    f"and {cls.__name__}")
+            out[cls.type_name] = cls
+    return dict(sorted(out.items()))
+
+
+def check_stack(stack) -> list[Task]:
+    """The stack as a list after checking the contract: a non-empty sequence of :class:`Task`
+    objects with distinct names. Raises :class:`~ctrqp.errors.TaskDefinitionError` naming
+    the offending entry and its position."""
+    if isinstance(stack, (str, bytes, Task)) or not isinstance(stack, (list, tuple)):
+        raise TaskDefinitionError(f"a task stack must be a list of tasks, got {stack!r}")
+    if not stack:
+        raise TaskDefinitionError("the task stack is empty: give at least one task (e.g. "
+                                  "TipPosition)")
+    seen: set[str] = set()
+    for i, task in enumerate(stack):
+        if not isinstance(task, Task):
+            raise TaskDefinitionError(
+                f"stack entry {i} is not a task (a ctrqp.tasks.Task): {task!r}")
+        if task.name in seen:
+            raise TaskDefinitionError(
+                f"two tasks in the stack are named {task.name!r} (entry {i}): give them "
+                "distinct names")
+        seen.add(task.name)
+    return list(stack)

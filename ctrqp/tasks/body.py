@@ -19,6 +19,8 @@ class BodyVelocity(Task):
     backbone of every shape the task is used with (``0 < s <= s_e,1``).
     """
 
+    type_name = "body_velocity"
+
     def __init__(self, s: float, velocity=None, *, angular=None,
                  name: str = "body") -> None:
         super().__init__(name=name)

@@ -57,6 +57,9 @@ class JointLimits(Task):
     infinite; it must be below half of every tube's range.
     """
 
+    type_name = "joint_limits"
+    file_inputs = ("robot",)
+
     def __init__(self, robot, *, adaptive: bool = True, hard: bool = True,
                  margin: float = 1e-4, gain: float = 1.0, ordering: bool = True,
                  name: str = "joint_limits") -> None:

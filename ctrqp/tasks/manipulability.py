@@ -66,6 +66,8 @@ class Manipulability(Task):
         force. Minimise it with a negative gain.
     """
 
+    type_name = "manipulability"
+
     needs_hessians = True
 
     def __init__(self, kind: str = "vmi", *, gain: float = 1.0, adaptive=None,
@@ -92,7 +94,7 @@ class Manipulability(Task):
         self.weight_derivative = bool(weight_derivative)
         if self.weighted and kind != "vmi":
             raise TaskDefinitionError("weighted=True applies to kind='vmi' only")
-        self.direction = None
+        self.direction: np.ndarray | None = None
         if kind == "oriented_vmi":
             if direction is None:
                 raise TaskDefinitionError("kind='oriented_vmi' needs a direction")
@@ -107,7 +109,9 @@ class Manipulability(Task):
             raise TaskDefinitionError(f"kind={kind!r} takes no direction")
         self.obstacle = obstacle
         self.active_only = bool(active_only)
-        self.body_points = self.body_directions = self.body_weights = None
+        self.body_points: np.ndarray | None = None
+        self.body_directions: np.ndarray | None = None
+        self.body_weights: np.ndarray | None = None
         if kind == "body_vmi":
             self._init_body(obstacle, points, directions, weights)
         elif obstacle is not None or points is not None or directions is not None \
@@ -150,7 +154,7 @@ class Manipulability(Task):
             if self.active_only and not contact.active:
                 return []
             return [contact.s]
-        return self.body_points.tolist()
+        return [] if self.body_points is None else self.body_points.tolist()
 
     def index(self, kin) -> mi.IndexValue | None:
         """The index and its gradient at ``kin`` (``None`` when it does not apply now, e.g. a
@@ -170,6 +174,7 @@ class Manipulability(Task):
             return mi.vmi(J, dJ, w=w, dw=dw)
         if self.kind == "oriented_vmi":
             J, dJ = (kin.Jp, kin.dJp) if position else (kin.J, kin.dJ)
+            assert self.direction is not None  # required for this kind in __init__
             return mi.oriented_vmi(J, self.direction, dJ)
         if self.kind == "cmi":
             if position:
@@ -190,15 +195,20 @@ class Manipulability(Task):
             contact = self.obstacle.closest(kin.shape)
             if (self.active_only and not contact.active) or not np.linalg.norm(contact.rho):
                 return None
-            pts, dirs, c = [contact.s], [contact.rho], np.ones(1)
-        else:
-            pts, dirs, c = self.body_points, self.body_directions, self.body_weights
+            return self._body_vmi(kin, np.array([contact.s]), contact.rho[None, :], np.ones(1))
+        assert self.body_points is not None and self.body_directions is not None
+        return self._body_vmi(kin, self.body_points, self.body_directions, self.body_weights)
+
+    def _body_vmi(self, kin, pts: np.ndarray, dirs: np.ndarray, c) -> mi.IndexValue:
         bps = [self.body_point(kin, s) for s in pts]
-        return mi.body_vmi([b.Jp for b in bps], dirs, c, [b.dJp for b in bps])
+        dJs = [b.dJp for b in bps if b.dJp is not None]
+        return mi.body_vmi([b.Jp for b in bps], dirs, c, dJs if len(dJs) == len(bps) else None)
 
     def objective(self, kin) -> Objective | None:
         idx = self.index(kin)
         if idx is None:
             return None
+        if idx.gradient is None:
+            raise ConfigurationError(f"task {self.name!r}: the kinematics carry no Hessians")
         return Objective(idx.gradient, self.gain, adaptive=self.adaptive, value=idx.value,
                          name=self.name)

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
-from scipy.spatial import cKDTree
 
-from ctrqp.errors import TaskDefinitionError
+from ctrqp.errors import SceneError, TaskDefinitionError
+from ctrqp.scene.obstacles import CloudQuery, Contact
 from ctrqp.tasks.base import Equality, Inequality, Task, check_dt, check_gain, check_positive
 
 __all__ = ["Contact", "ObstacleAvoidance"]
@@ -15,34 +13,12 @@ __all__ = ["Contact", "ObstacleAvoidance"]
 _MODES = ("equality", "inequality", "both")
 
 
-@dataclass(frozen=True)
-class Contact:
-    """A closest point pair between the backbone and the obstacle cloud.
-
-    ``s`` and ``index`` locate the backbone sample (``shape.s[index] == s``), ``position`` is
-    that point, ``obstacle_point`` its nearest obstacle point, ``distance`` their distance
-    (m). ``k`` is the unit vector from the obstacle point to the robot point, ``tangent`` the
-    backbone tangent ``R e3`` there and ``rho = (R e3) x k`` normalised (the zero vector when
-    the tangent is parallel to ``k``). ``active`` means ``distance < threshold``.
-    """
-
-    s: float
-    index: int
-    position: np.ndarray
-    obstacle_point: np.ndarray
-    distance: float
-    k: np.ndarray
-    tangent: np.ndarray
-    rho: np.ndarray
-    active: bool
-
-
 class ObstacleAvoidance(Task):
     """Avoid an obstacle given as a point cloud (``M x 3``, e.g. samples of its surface).
 
     Each step, the backbone samples ``shape.positions`` (the fixed base point ``s = 0``
-    excluded) are matched to their nearest obstacle points with a k-d tree
-    (``scipy.spatial.cKDTree``, built once); the closest pair gives ``k`` (unit, obstacle to
+    excluded) are matched to their nearest obstacle points
+    (:class:`ctrqp.scene.CloudQuery`); the closest pair gives ``k`` (unit, obstacle to
     robot), the tangent ``t = R e3`` and ``rho = t x k`` (normalised). Below ``threshold``:
 
     ``mode="equality"`` (the paper, Section V-C)
@@ -60,6 +36,9 @@ class ObstacleAvoidance(Task):
 
     :meth:`closest` exposes the contact (for the body-VMI objective and for logging).
     """
+
+    type_name = "obstacle_avoidance"
+    file_inputs = ("obstacles",)
 
     def __init__(self, obstacles, *, threshold: float, speed: float, mode: str = "equality",
                  safety_distance: float = 0.0, approach_gain: float = 1.0, count: int = 1,
@@ -91,54 +70,20 @@ class ObstacleAvoidance(Task):
     def set_obstacles(self, obstacles) -> None:
         """Replace the obstacle point cloud (``M x 3``, m)."""
         try:
-            cloud = np.array(obstacles, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise TaskDefinitionError("obstacles must be an M x 3 array of points") from None
-        cloud = cloud.reshape(1, -1) if cloud.ndim == 1 else cloud
-        if cloud.ndim != 2 or cloud.shape[1] != 3 or cloud.shape[0] < 1:
-            raise TaskDefinitionError(f"obstacles must be an M x 3 array, got {cloud.shape}")
-        if not np.all(np.isfinite(cloud)):
-            raise TaskDefinitionError("obstacle points must be finite")
-        self.obstacles = cloud
-        self._tree = cKDTree(cloud)
+            self._query = CloudQuery(obstacles)
+        except SceneError as exc:
+            raise TaskDefinitionError(str(exc)) from None
+        self.obstacles = self._query.cloud
         self._cache = None
 
     # ------------------------------------------------------------------ geometry
     def contacts(self, shape) -> list[Contact]:
         """Local minima of the backbone-obstacle distance along the backbone, closest first
-        (at most ``max(count, 1)``; the first is the global closest pair)."""
+        (at most ``count``; the first is the global closest pair; see
+        :meth:`ctrqp.scene.CloudQuery.contacts`)."""
         if self._cache is not None and self._cache[0] is shape:
             return self._cache[1]
-        pos = np.asarray(shape.positions)
-        s = np.asarray(shape.s)
-        cand = np.flatnonzero(s > 0.0)  # the base point s = 0 cannot move
-        d, idx = self._tree.query(pos[cand])
-        d = np.atleast_1d(d)
-        idx = np.atleast_1d(idx)
-        left = np.r_[np.inf, d[:-1]]
-        right = np.r_[d[1:], np.inf]
-        minima = np.flatnonzero((d <= left) & (d <= right))
-        # plateaus: keep one sample per run of equal distances
-        minima = [j for j in minima if j == 0 or d[j - 1] != d[j]] or [int(np.argmin(d))]
-        order = sorted(minima, key=lambda j: d[j])[:self.count]
-        out = []
-        for j in order:
-            i = int(cand[j])
-            o = self.obstacles[int(idx[j])]
-            diff = pos[i] - o
-            dist = float(d[j])
-            if dist > 1e-12:
-                k = diff / dist
-            else:  # touching: point away from the cloud's centroid
-                away = pos[i] - self.obstacles.mean(axis=0)
-                k = away / max(np.linalg.norm(away), 1e-300)
-            t = shape.rotations[i][:, 2].copy()
-            rho = np.cross(t, k)
-            nr = float(np.linalg.norm(rho))
-            rho = rho / nr if nr > 1e-9 else np.zeros(3)
-            out.append(Contact(s=float(s[i]), index=i, position=pos[i].copy(),
-                               obstacle_point=o.copy(), distance=dist, k=k, tangent=t,
-                               rho=rho, active=dist < self.threshold))
+        out = self._query.contacts(shape, self.count, self.threshold)
         self._cache = (shape, out)
         return out
 

@@ -27,6 +27,10 @@ class TipPosition(Task):
     :meth:`set_target` (the simulation updates it every step).
     """
 
+    type_name = "tip_position"
+    file_inputs = ("target",)
+    tracks_trajectory = True
+
     def __init__(self, target=None, *, gain: float = 1.0, orientation=None,
                  orientation_gain: float | None = None, name: str = "tip") -> None:
         super().__init__(name=name)

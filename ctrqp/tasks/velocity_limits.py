@@ -18,6 +18,8 @@ class VelocityLimits(Task):
     Only the QP solver honours them; the closed-form solvers report them as violated.
     """
 
+    type_name = "velocity_limits"
+
     def __init__(self, *, rotation: float | None = None, translation: float | None = None,
                  limits=None, name: str = "velocity_limits") -> None:
         super().__init__(name=name)
@@ -33,7 +35,7 @@ class VelocityLimits(Task):
                     f"limits needs one entry per joint (2n), got shape {arr.shape}")
             if np.any(np.isnan(arr)) or np.any(arr <= 0.0):
                 raise TaskDefinitionError(f"limits must be > 0 (inf for free), got {arr}")
-            self.limits = arr
+            self.limits: np.ndarray | None = arr
             self.rotation = self.translation = None
         else:
             if rotation is None and translation is None:

@@ -1,0 +1,167 @@
+"""The closed control loop of the paper's simulation study (Section V).
+
+For each point of a desired tip trajectory the controller is given **one iteration** of length
+``dt`` (0.5 s in the paper) to move the robot toward it. One step (:func:`control_step`):
+
+1. re-target the tasks that follow the trajectory (:meth:`Task.set_target
+   <ctrqp.tasks.Task.set_target>`);
+2. ask the solver for ``q-dot`` at the current :class:`~ctrqp.configuration.Configuration`
+   (it computes the kinematics the stack needs: Jacobians, Hessians, body points);
+3. integrate ``q <- q + q-dot dt`` (explicit Euler, the paper's single iteration) into the
+   next configuration, warm-started from the current shape (the run follows one equilibrium
+   branch).
+
+The same loop written by hand::
+
+    cfg = Configuration(robot, q0, wrench)
+    for target in trajectory.points:
+        retarget(stack, target)
+        out = solver.solve(cfg, stack, dt)
+        cfg = cfg.integrate(out.qdot, dt)
+
+:func:`simulate` runs it and records every state (:class:`~ctrqp.recorder.Recorder`). A
+failed shape solve, a step that leaves the joint space or a controller that cannot answer
+ends the run with :class:`~ctrqp.errors.SimulationError` naming the step and the reason; its
+``result`` keeps everything recorded before (``completed`` is ``False``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from ctrqp.configuration import Configuration
+from ctrqp.description import RobotDescription
+from ctrqp.errors import ConfigurationError, ConvergenceError, CtrqpError, SimulationError
+from ctrqp.indices import INDICES
+from ctrqp.recorder import Recorder, unit_direction
+from ctrqp.results import SimulationResult
+from ctrqp.scene.obstacles import Obstacle
+from ctrqp.scene.trajectory import Trajectory
+from ctrqp.solvers import Solver, make_solver
+from ctrqp.solvers.result import SolverResult
+from ctrqp.tasks import Task, check_stack
+
+__all__ = ["control_step", "retarget", "simulate"]
+
+
+def retarget(stack: Sequence[Task], target) -> None:
+    """Move every task of ``stack`` that follows the trajectory to ``target`` (m)."""
+    for task in stack:
+        if task.tracks_trajectory:
+            task.set_target(np.array(target, dtype=float))
+
+
+def control_step(cfg: Configuration, stack: Sequence[Task], solver: Solver,
+                 dt: float) -> tuple[Configuration, SolverResult]:
+    """One iteration: ``q-dot`` from the solver at ``cfg``, then ``cfg.integrate(q-dot, dt)``.
+    Returns ``(next configuration, solver result)``."""
+    out = solver.solve(cfg, stack, dt)
+    return cfg.integrate(out.qdot, dt), out
+
+
+def _reason(exc: CtrqpError) -> str:
+    """What went wrong in a step, by the kind of error."""
+    if isinstance(exc, ConfigurationError):
+        return f"the update leaves the valid joint space: {exc}"
+    if isinstance(exc, ConvergenceError):
+        return f"no equilibrium at the new configuration: {exc}"
+    return f"the controller could not answer: {type(exc).__name__}: {exc}"
+
+
+def _checked(trajectory, solver, dt, index, index_sense,
+             controller) -> tuple[Trajectory, Solver, float, str]:
+    """Validated ``(trajectory, solver, dt, controller name)`` of :func:`simulate`."""
+    if index not in INDICES:
+        raise ValueError(f"index must be one of {tuple(INDICES)}, got {index!r}")
+    if index_sense not in ("max", "min"):
+        raise ValueError(f"index_sense must be 'max' or 'min', got {index_sense!r}")
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+    if not isinstance(trajectory, Trajectory):
+        trajectory = Trajectory(np.asarray(trajectory, dtype=float))
+    if isinstance(solver, str):
+        controller = controller or solver
+        solver = make_solver(solver)
+    if not isinstance(solver, Solver):
+        raise ValueError(f"solver must be a ctrqp Solver or a name, got {solver!r}")
+    return trajectory, solver, float(dt), controller or solver.name
+
+
+def simulate(robot: RobotDescription, q0, trajectory: Trajectory | np.ndarray,
+             stack: Sequence[Task], solver: Solver | str, *, dt: float = 0.5, wrench=None,
+             obstacles: Sequence[Obstacle] = (), controller: str | None = None,
+             scenario: str = "scenario", index: str = "vmi_weighted",
+             index_sense: str = "max", compliance_direction=None, progress: bool = False,
+             raise_on_failure: bool = True) -> SimulationResult:
+    """Run the closed loop of the module notes and return what it recorded.
+
+    ``stack`` is a list of tasks; those that follow the trajectory are re-targeted each step.
+    ``solver`` is a solver object or a name for :func:`~ctrqp.solvers.make_solver`. ``wrench``
+    is the constant tip wrench ``[F, L]`` (world frame). ``index`` names the scenario's
+    optimised index (one of :data:`ctrqp.indices.INDICES`) and ``index_sense`` whether it is
+    maximised or minimised. ``compliance_direction`` is the ``nu`` of the recorded oriented
+    compliance (default: the load's force direction, or -e3).
+
+    Raises :class:`SimulationError` (with ``.step`` and the partial ``.result``) if a step
+    fails and ``raise_on_failure``; otherwise returns the partial result with ``error`` set.
+    """
+    path, step_solver, dt, name = _checked(trajectory, solver, dt, index, index_sense, controller)
+    stack = check_stack(stack)
+    w = np.zeros(6) if wrench is None else np.asarray(wrench, dtype=np.float64)
+    q0 = robot.check_q(q0).copy()
+    rec = Recorder(controller=name, scenario=scenario, dt=dt, q0=q0,
+                   trajectory=path, obstacles=obstacles, index=index,
+                   index_sense=index_sense, compliance_direction=unit_direction(
+                       compliance_direction, w))
+
+    def fail(step: int, why: str, exc: BaseException) -> SimulationResult:
+        where = np.round(path.points[step], 6).tolist()
+        msg = f"{name}: step {step} of {len(path)} (target {where} m) failed: {why}"
+        res = rec.finish(msg, step)
+        if raise_on_failure:
+            raise SimulationError(msg, step=step, result=res) from exc
+        return res
+
+    try:
+        cfg = Configuration(robot, q0, w)
+    except CtrqpError as exc:
+        return fail(0, f"the start configuration has no equilibrium: {exc}", exc)
+    rec.start_at(cfg)
+    with _progress(progress, len(path), f"{scenario}/{name}") as bar:
+        for k, target in enumerate(path.points):
+            t0 = time.perf_counter()
+            try:
+                retarget(stack, target)
+                cfg, out = control_step(cfg, stack, step_solver, dt)
+                rec.record(cfg, out, target, stack, t0)
+            except CtrqpError as exc:
+                return fail(k, _reason(exc), exc)
+            bar.update(rec.rows["position_error"][-1])
+    return rec.finish()
+
+
+class _progress:
+    """A tqdm bar (or nothing) showing the last position error."""
+
+    def __init__(self, enabled: bool, total: int, desc: str) -> None:
+        self.bar = None
+        if enabled:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit="step", leave=False)
+
+    def __enter__(self) -> _progress:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+    def update(self, error: float) -> None:
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(err=f"{error * 1e3:.2f}mm")

@@ -1,0 +1,120 @@
+"""Recording a run step by step into a :class:`~ctrqp.results.SimulationResult`.
+
+At every recorded state :class:`Recorder` stores the joints, the applied joint velocity, the
+tip and target, the position error, every registered index (:mod:`ctrqp.indices`), the
+obstacle clearance and the point of interest (the backbone point closest to the obstacles,
+:class:`~ctrqp.scene.CloudQuery`), the solver's report and the backbone.
+
+The kinematics of a recorded state are asked for together with what the next step's stack
+needs (Hessians, body points), so the next :meth:`Solver.solve
+<ctrqp.solvers.base.Solver.solve>` finds them in the configuration's cache: one
+derivative pass per step.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from ctrqp.configuration import Configuration
+from ctrqp.indices import INDICES, RecordContext
+from ctrqp.results import STEP_FIELDS, SimulationResult
+from ctrqp.scene.obstacles import CloudQuery, Obstacle, clearance, merged_cloud
+from ctrqp.scene.trajectory import Trajectory
+from ctrqp.solvers.result import SolverResult
+from ctrqp.tasks import Task, stack_kinematics
+
+__all__ = ["Recorder"]
+
+
+class Recorder:
+    """Collects the steps of one run; :meth:`finish` returns the result.
+
+    ``compliance_direction`` is the ``nu`` of the recorded oriented compliance (unit 3-vector).
+    """
+
+    def __init__(self, *, controller: str, scenario: str, dt: float, q0: np.ndarray,
+                 trajectory: Trajectory, obstacles: Sequence[Obstacle], index: str,
+                 index_sense: str, compliance_direction: np.ndarray) -> None:
+        self.result = SimulationResult(
+            controller=controller, scenario=scenario, dt=float(dt), q0=np.array(q0),
+            tip0=np.full(3, np.nan), steps_planned=len(trajectory), index_name=index,
+            index_sense=index_sense, compliance_direction=compliance_direction.copy(),
+            corners=trajectory.corners, has_obstacles=bool(obstacles))
+        self.obstacles = tuple(obstacles)
+        cloud = merged_cloud(self.obstacles)
+        self.query = None if cloud is None else CloudQuery(cloud)
+        self.rows: dict[str, list] = {name: [] for name in (*STEP_FIELDS, *INDICES)}
+        self.jacobians: list[np.ndarray] = []
+        self.start = time.perf_counter()
+
+    def start_at(self, cfg: Configuration) -> None:
+        """Note the start configuration's tip."""
+        self.result.tip0 = cfg.tip
+
+    def record(self, cfg: Configuration, out: SolverResult, target: np.ndarray,
+               stack: Sequence[Task], step_start: float) -> None:
+        """Record the state ``cfg`` reached by applying ``out.qdot`` toward ``target``."""
+        shape = cfg.shape
+        contact = None if self.query is None else self.query.contacts(shape)[0]
+        extra = () if contact is None else (contact.s,)
+        kin = stack_kinematics(cfg, stack, extra)
+        ctx = RecordContext(self.result.compliance_direction, contact)
+        row = self.rows
+        for name, index in INDICES.items():
+            row[name].append(index.compute(kin, ctx))
+        dist, s_min, p_min = clearance(shape, self.obstacles)
+        tip = shape.tip_position
+        row["q"].append(cfg.q.copy())
+        row["qdot"].append(np.asarray(out.qdot, dtype=float))
+        row["tip"].append(tip)
+        row["target"].append(np.array(target))
+        row["position_error"].append(float(np.linalg.norm(tip - target)))
+        row["obstacle_distance"].append(dist)
+        row["closest_point"].append(p_min)
+        row["closest_arc_length"].append(s_min)
+        names = [str(a) for a in out.active]
+        self.result.active.append(names)
+        row["n_active"].append(len(names))
+        row["solve_time"].append(float(out.solve_time))
+        row["alpha"].append(float(out.alpha))
+        row["residual"].append(float(np.max(np.abs(out.residual))))
+        row["step_time"].append(time.perf_counter() - step_start)
+        self.result.backbones.append(shape.positions.copy())
+        self.jacobians.append(kin.Jp.copy())
+
+    def finish(self, error: str | None = None, step: int | None = None) -> SimulationResult:
+        """The result so far; ``error`` / ``step`` mark a run that stopped."""
+        res = self.result
+        nq = len(res.q0)
+        shapes = {"q": (-1, nq), "qdot": (-1, nq), "tip": (-1, 3), "target": (-1, 3),
+                  "closest_point": (-1, 3)}
+        for name in STEP_FIELDS:
+            if name == "n_active":
+                res.arrays[name] = np.array(self.rows[name], dtype=int)
+            else:
+                res.arrays[name] = np.array(self.rows[name], dtype=float).reshape(
+                    shapes.get(name, (-1,)))
+        res.indices = {name: np.array(self.rows[name], dtype=float) for name in INDICES}
+        res.tip_jacobian = np.array(self.jacobians, dtype=float).reshape(-1, 3, nq)
+        res.error = error
+        res.failed_step = step
+        res.wall_time = time.perf_counter() - self.start
+        return res
+
+
+def unit_direction(direction, wrench: np.ndarray) -> np.ndarray:
+    """The recorded compliance direction: ``direction`` normalised, else the tip force's
+    direction, else ``-e3``."""
+    if direction is None:
+        f = wrench[:3]
+        norm = float(np.linalg.norm(f))
+        return f / norm if norm > 0 else np.array([0.0, 0.0, -1.0])
+    nu = np.asarray(direction, dtype=np.float64)
+    norm = float(np.linalg.norm(nu))
+    if not (math.isfinite(norm) and norm > 0):
+        raise ValueError(f"compliance_direction must be a non-zero 3-vector, got {direction!r}")
+    return nu / norm

@@ -1,0 +1,315 @@
+"""Reading and validating task files (TOML) into a :class:`~ctrqp.scenario.model.Scenario`;
+the file format is documented in :mod:`ctrqp.scenario`."""
+
+from __future__ import annotations
+
+import inspect
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from ctrqp.errors import CtrqpError, ScenarioError
+from ctrqp.indices import INDICES
+from ctrqp.robot import PRESETS, Robot, Tube, preset
+from ctrqp.scenario.model import ControllerSpec, Scenario, TaskSpec
+from ctrqp.scenario.table import Table, list_of_tables
+from ctrqp.scene import Cuboid, Obstacle, PointCloud, Trajectory
+from ctrqp.solvers import SOLVERS, parse_spec
+from ctrqp.tasks import task_types
+
+__all__ = ["load_scenario", "parse_scenario"]
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a task file (TOML)."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{source}: cannot read the task file: {exc.strerror or exc}"
+                            ) from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML: {exc}") from exc
+    return parse_scenario(data, source=source, default_name=path.stem)
+
+
+def parse_scenario(data: dict, *, source: str = "<scenario>",
+                   default_name: str = "scenario") -> Scenario:
+    """Validate a scenario given as a dict (the parsed TOML)."""
+    top = Table(source, "", data)
+    name = top.string("name", default_name)
+    description = top.string("description", "")
+    dt = top.number("dt", 0.5, low=0.0, low_open=True, unit="s")
+    robot = _parse_robot(top.sub("robot", {"preset": "paper"}))
+    q0 = _parse_start(top.sub("start"), robot)
+    wrench = _parse_load(top.sub("load", {}))
+
+    try:
+        tip0 = robot.solve(q0, wrench).tip_position
+    except CtrqpError as exc:
+        raise ScenarioError(f"{source}: start: the start configuration has no equilibrium "
+                            f"under the load: {exc}") from exc
+
+    trajectory = _parse_trajectory(top.sub("trajectory"), tip0)
+    obstacles = tuple(_parse_obstacle(Table(source, f"obstacles[{i}]", o), tip0)
+                      for i, o in enumerate(list_of_tables(top, "obstacles", [])))
+    metrics = top.sub("metrics", {})
+    index = metrics.string("index", "vmi_weighted", choices=tuple(INDICES))
+    sense = metrics.string("sense", INDICES[index].sense, choices=("max", "min"))
+    nu = metrics.optional_vector("compliance_direction", 3, nonzero=True)
+    metrics.done()
+
+    controllers = _parse_controllers(top, source)
+    tasks = _parse_tasks(top, source, controllers)
+    top.done()
+    if not any(t.cls.tracks_trajectory for t in tasks):
+        raise ScenarioError(f"{source}: tasks: needs a task that follows the trajectory (e.g. "
+                            "tip_position): the trajectory has nothing to track otherwise")
+    scn = Scenario(name=name, description=description, source=source, robot=robot, q0=q0,
+                   trajectory=trajectory, dt=dt, wrench=wrench, obstacles=obstacles,
+                   tasks=tasks, controllers=controllers, index=index, index_sense=sense,
+                   compliance_direction=nu, tip0=tip0)
+    if index == "oriented_vmi" and not obstacles:
+        raise ScenarioError(f"{source}: metrics.index: 'oriented_vmi' is measured at the point"
+                            " closest to an obstacle, and the file has no obstacles")
+    for c in controllers:  # build every stack once so bad task options fail now
+        scn.build_stack(c)
+    return scn
+
+
+def _parse_robot(t: Table) -> Robot:
+    max_step = t.number("max_step", None, low=0.0, low_open=True, unit="m")
+    kind = t.string("preset", None, choices=tuple(PRESETS))
+    tubes = t.raw("tubes", None)
+    name = t.string("name", None)
+    ordered = t.boolean("ordered_bases", True)
+    if (kind is None) == (tubes is None):
+        raise t.error(None, f"give either preset = one of {list(PRESETS)} or tubes = [...]")
+    if kind is not None:
+        t.done()
+        robot = preset(kind) if max_step is None else preset(kind, max_step)
+        return robot if ordered else Robot(robot.tubes, max_step=robot.max_step,
+                                           name=robot.name, ordered_bases=False)
+    if not isinstance(tubes, list) or not tubes or not all(isinstance(x, dict) for x in tubes):
+        raise t.error("tubes", "must be a non-empty array of tables, innermost tube first")
+    fields = ("inner_diameter", "outer_diameter", "straight_length", "curved_length",
+              "curvature", "youngs_modulus", "shear_modulus", "gamma_min", "gamma_max")
+    built = []
+    for i, spec in enumerate(tubes):
+        tt = Table(t.source, t.key(f"tubes[{i}]"), spec)
+        kwargs = {}
+        for f in fields:
+            required = f not in ("gamma_min", "gamma_max")
+            if required or tt.has(f):
+                kwargs[f] = tt.number(f, ...)
+        tt.done()
+        try:
+            built.append(Tube(**kwargs))
+        except CtrqpError as exc:
+            raise ScenarioError(f"{t.source}: {t.key(f'tubes[{i}]')}: {exc}") from exc
+    t.done()
+    try:
+        kwargs = {"name": name or "robot", "ordered_bases": ordered}
+        if max_step is not None:
+            kwargs["max_step"] = max_step
+        return Robot(tuple(built), **kwargs)
+    except CtrqpError as exc:
+        raise ScenarioError(f"{t.source}: {t.path}: {exc}") from exc
+
+
+def _parse_start(t: Table, robot) -> np.ndarray:
+    n = robot.n
+    if t.has("q"):
+        q = t.vector("q", robot.dof, unit="rad, m")
+        t.done()
+        try:
+            return robot.check_q(q, strict=True)
+        except CtrqpError as exc:
+            raise ScenarioError(f"{t.source}: {t.key('q')}: {exc}") from exc
+    if t.has("alpha") and t.has("alpha_deg"):
+        raise t.error("alpha_deg", "give alpha (rad) or alpha_deg, not both")
+    if t.has("alpha_deg"):
+        alpha = np.deg2rad(t.vector("alpha_deg", n, unit="degrees"))
+        akey = "alpha_deg"
+    else:
+        alpha = t.vector("alpha", n, unit="rad")
+        akey = "alpha"
+    gamma = t.vector("gamma", n, unit="m")
+    t.done()
+    try:
+        return robot.q_from(alpha, gamma, strict=True)
+    except CtrqpError as exc:
+        raise ScenarioError(f"{t.source}: {t.path}: {akey} / gamma: {exc}") from exc
+
+
+def _parse_load(t: Table) -> np.ndarray:
+    force = t.vector("force", 3, np.zeros(3), unit="N")
+    moment = t.vector("moment", 3, np.zeros(3), unit="N m")
+    t.done()
+    return np.concatenate([force, moment])
+
+
+def _origin(t: Table, tip0: np.ndarray, default: str = "world") -> np.ndarray:
+    origin = t.string("origin", default, choices=("tip", "world"))
+    return tip0.copy() if origin == "tip" else np.zeros(3)
+
+
+def _parse_trajectory(t: Table, tip0: np.ndarray) -> Trajectory:
+    kind = t.string("type", choices=("square", "polyline", "line", "points"))
+    o = _origin(t, tip0)
+    hold = t.integer("hold", 0)
+    if kind == "square":
+        side = t.number("side", low=0.0, low_open=True, unit="m")
+        first = t.vector("first", 3, nonzero=True)
+        second = t.vector("second", 3, nonzero=True)
+        start = t.vector("start", 3, np.zeros(3), unit="m") + o
+        n = t.integer("points_per_side", low=1)
+        e1, e2 = first / np.linalg.norm(first), second / np.linalg.norm(second)
+        if abs(float(e1 @ e2)) > 1e-9:
+            raise t.error("second", "must be perpendicular to first (a square)")
+        vertices = [start, start + side * e1, start + side * (e1 + e2), start + side * e2]
+        traj = Trajectory.polyline(vertices, n, closed=True)
+        traj = Trajectory(traj.points, traj.corners, "square")
+    elif kind == "polyline":
+        vertices = t.matrix("vertices", 3) + o
+        n = t.integer("points_per_segment", low=1)
+        closed = t.boolean("closed", False)
+        if len(vertices) < 2:
+            raise t.error("vertices", "needs at least two vertices")
+        traj = Trajectory.polyline(vertices, n, closed=closed)
+    elif kind == "line":
+        start = t.vector("start", 3, np.zeros(3), unit="m") + o
+        end = t.vector("end", 3, unit="m") + o
+        n = t.integer("points", low=1)
+        if not np.linalg.norm(end - start) > 0:
+            raise t.error("end", "must differ from start")
+        traj = Trajectory.line(start, end, n)
+    else:
+        traj = Trajectory(t.matrix("points", 3) + o, (), "points")
+    t.done()
+    if hold:
+        traj = Trajectory(np.vstack([traj.points, np.repeat(traj.points[-1:], hold, axis=0)]),
+                          traj.corners, traj.name)
+    return traj
+
+
+def _parse_obstacle(t: Table, tip0: np.ndarray) -> Obstacle:
+    kind = t.string("type", choices=("cuboid", "points"))
+    o = _origin(t, tip0)
+    try:
+        if kind == "cuboid":
+            center = t.vector("center", 3, unit="m") + o
+            size = t.vector("size", 3, unit="m")
+            if np.any(size <= 0):
+                raise t.error("size", f"edge lengths must be > 0 m, got {size.tolist()}")
+            spacing = t.number("spacing", 0.002, low=0.0, low_open=True, unit="m")
+            if np.max(size) / spacing > 500:
+                raise t.error("spacing", f"{spacing} m gives too many points for a "
+                                         f"{np.max(size)} m box (> 500 per edge)")
+            t.done()
+            return Cuboid(center, size, spacing)
+        points = t.matrix("points", 3) + o
+        t.done()
+        return PointCloud(points)
+    except ValueError as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        raise t.error(None, str(exc)) from exc
+
+
+def _parse_controllers(top: Table, source: str) -> tuple[ControllerSpec, ...]:
+    entries = list_of_tables(top, "controllers", [{"type": c} for c in ("rr", "dls", "tsgp")])
+    if not entries:
+        raise top.error("controllers", "lists no controller")
+    out: list[ControllerSpec] = []
+    for i, e in enumerate(entries):
+        t = Table(source, f"controllers[{i}]", e)
+        spec = t.string("type")
+        try:
+            kind, backend = parse_spec(spec)
+        except CtrqpError as exc:
+            raise t.error("type", str(exc)) from None
+        name = t.string("name", spec)
+        if not re.fullmatch(r"[A-Za-z0-9_.:+-]+", name):
+            raise t.error("name", f"must be letters, digits, '_', '-', '.', ':' or '+', got "
+                                  f"{name!r}")
+        options = dict(t.data)
+        t.data.clear()
+        if any(c.name == name for c in out):
+            raise t.error("name", f"{name!r} is listed twice (give one a distinct name)")
+        spec_obj = ControllerSpec(name=name, kind=kind, backend=backend, options=options)
+        try:
+            spec_obj.make()
+        except (CtrqpError, TypeError, ValueError) as exc:
+            raise ScenarioError(f"{source}: controllers[{i}]: cannot build a {spec} "
+                                f"controller with {options}: {exc}") from exc
+        out.append(spec_obj)
+    return tuple(out)
+
+
+def _parse_tasks(top: Table, source: str, controllers) -> tuple[TaskSpec, ...]:
+    entries = list_of_tables(top, "tasks", ...)
+    if not entries:
+        raise top.error("tasks", "lists no task")
+    types = task_types()
+    known = {c.name for c in controllers} | {c.kind for c in controllers} | set(SOLVERS)
+    out: list[TaskSpec] = []
+    for i, e in enumerate(entries):
+        key = f"tasks[{i}]"
+        t = Table(source, key, e)
+        ttype = t.string("type")
+        if ttype not in types:
+            raise t.error("type", f"unknown task type {ttype!r} (known: {sorted(types)})")
+        cls = types[ttype]
+        only = _task_controllers(t, known)
+        options = _task_options(t, ttype, cls)
+        name = str(options.get("name") or _default_name(cls, ttype, options))
+        if any(s.name == name for s in out):
+            raise t.error("name", f"two tasks are named {name!r}: give them distinct names")
+        out.append(TaskSpec(kind=ttype, cls=cls, options=options, controllers=only, key=key,
+                            name=name))
+    return tuple(out)
+
+
+def _task_controllers(t: Table, known: set[str]) -> tuple[str, ...] | None:
+    only = t.raw("controllers", None)
+    if only is None:
+        return None
+    if not isinstance(only, list) or not only or not all(isinstance(x, str) for x in only):
+        raise t.error("controllers", f"must be a non-empty list of controller names, got "
+                                     f"{only!r}")
+    bad = [x for x in only if x not in known]
+    if bad:
+        raise t.error("controllers", f"names no listed controller: {bad}")
+    return tuple(only)
+
+
+def _task_options(t: Table, ttype: str, cls) -> dict:
+    """The task table's keys as constructor options (the scenario's inputs refused)."""
+    params = inspect.signature(cls.__init__).parameters
+    reserved = {"self", "robot", *cls.file_inputs}
+    allowed = sorted(p for p, v in params.items() if p not in reserved
+                     and v.kind not in (v.VAR_POSITIONAL, v.VAR_KEYWORD))
+    options = {}
+    for k in list(t.data):
+        if k in reserved:
+            raise t.error(k, f"is set by the scenario for a {ttype} task; remove it")
+        if k not in allowed:
+            raise t.error(k, f"unknown option of a {ttype} task (allowed: "
+                             f"{', '.join([*allowed, 'controllers'])})")
+        options[k] = t.raw(k)
+    return options
+
+
+def _default_name(cls, ttype: str, options: dict) -> str:
+    """The name a task gets without ``name = ...``: its constructor's default, else its kind
+    (manipulability) or type."""
+    default = inspect.signature(cls.__init__).parameters.get("name")
+    if default is not None and isinstance(default.default, str):
+        return default.default
+    return str(options.get("kind", ttype))

@@ -1,0 +1,248 @@
+"""A task stack evaluated at one configuration, assembled into one problem.
+
+Every solver gathers the stack the same way (:func:`build_problem`):
+
+* equality rows ``A q-dot = b`` stacked in stack order (the augmented Jacobian of
+  eq. primary_constr),
+* the weight ``W`` = sum of the tasks' weights (their costs add), identity when none,
+* the objectives (gradients and gains),
+* inequalities ``G q-dot <= h`` stacked, and bounds combined to the tightest ``lb`` / ``ub``.
+
+Non-finite rows or a weight that is not symmetric positive definite raise
+:class:`~ctrqp.errors.NoSolutionFound` (carrying the problem); a stack that breaks the task
+contract, or rows of the wrong shape, :class:`~ctrqp.errors.TaskDefinitionError`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ctrqp.derivatives import Kinematics
+from ctrqp.description import joint_name
+from ctrqp.errors import NoSolutionFound, TaskDefinitionError
+from ctrqp.tasks.base import Equality, Inequality, Objective, Task, check_dt, check_stack
+
+__all__ = ["TaskProblem", "build_problem"]
+
+
+@dataclass
+class TaskProblem:
+    """A task stack evaluated at one configuration (all arrays float64, ``n = 2 x tubes``)."""
+
+    n: int
+    dt: float
+    A: np.ndarray  # (m, n)
+    b: np.ndarray  # (m,)
+    eq_names: tuple[str, ...]
+    W: np.ndarray  # (n, n), symmetric positive definite
+    objectives: list[Objective]
+    G: np.ndarray  # (p, n)
+    h: np.ndarray  # (p,)
+    ineq_names: tuple[str, ...]
+    lb: np.ndarray | None = None  # (n,), -inf where free
+    ub: np.ndarray | None = None
+    lb_names: list[str] = field(default_factory=list)
+    ub_names: list[str] = field(default_factory=list)
+    W_cholesky: np.ndarray | None = field(default=None, repr=False)
+    W_diagonal: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def has_inequalities(self) -> bool:
+        return self.G.shape[0] > 0 or self.lb is not None or self.ub is not None
+
+    def as_dict(self) -> dict:
+        """The arrays, for error reports."""
+        return {"A": self.A, "b": self.b, "eq_names": self.eq_names, "W": self.W,
+                "gradients": [o.gradient for o in self.objectives],
+                "gains": [o.gain for o in self.objectives], "G": self.G, "h": self.h,
+                "ineq_names": self.ineq_names, "lb": self.lb, "ub": self.ub, "dt": self.dt}
+
+    def _slacks(self, qdot: np.ndarray):
+        """(slack, scale, names) of every inequality row and finite bound, slack >= 0 when
+        satisfied."""
+        parts: list[np.ndarray] = []
+        scales: list[np.ndarray] = []
+        names: list[str] = []
+        if self.G.shape[0]:
+            parts.append(self.h - self.G @ qdot)
+            scales.append(self.h)
+            names += self.ineq_names
+        for bound, sign, bnames in ((self.ub, 1.0, self.ub_names),
+                                    (self.lb, -1.0, self.lb_names)):
+            if bound is None:
+                continue
+            finite = np.flatnonzero(np.isfinite(bound))
+            parts.append(sign * (bound[finite] - qdot[finite]))
+            scales.append(bound[finite])
+            names += [bnames[k] for k in finite]
+        if not parts:
+            return np.zeros(0), np.zeros(0), names
+        return np.concatenate(parts), 1.0 + np.abs(np.concatenate(scales)), names
+
+    def violations(self, qdot: np.ndarray, tol: float = 1e-9) -> tuple[str, ...]:
+        """Names of the inequalities and bounds ``qdot`` violates by more than ``tol``
+        (relative to ``1 + |bound|``)."""
+        slack, scale, names = self._slacks(qdot)
+        return tuple(names[i] for i in np.flatnonzero(slack < -tol * scale))
+
+    def active_set(self, qdot: np.ndarray, tol: float) -> tuple[str, ...]:
+        """Names of the inequalities and bounds with slack below ``tol (1 + |bound|)``."""
+        slack, scale, names = self._slacks(qdot)
+        return tuple(names[i] for i in np.flatnonzero(slack <= tol * scale))
+
+    def residual(self, qdot: np.ndarray) -> float:
+        """``||A qdot - b||_2``."""
+        return float(np.linalg.norm(self.A @ qdot - self.b)) if self.A.shape[0] else 0.0
+
+
+def _finite(arr, what: str, partial: dict) -> None:
+    # a finite sum proves every entry finite; only an inf/NaN sum needs the full check
+    if arr is not None and not np.isfinite(arr.sum()) and not np.all(np.isfinite(arr)):
+        raise NoSolutionFound(f"{what} has non-finite entries: {arr}", problem=partial)
+
+
+def _qualified(names: Sequence[str], task: str) -> list[str]:
+    return [nm if nm.startswith(f"{task}:") else f"{task}:{nm}" for nm in names]
+
+
+class _Assembly:
+    """The parts of a :class:`TaskProblem` as the tasks add them."""
+
+    def __init__(self, n: int, partial: dict) -> None:
+        self.n = n
+        self.partial = partial
+        self.A: list[np.ndarray] = []
+        self.b: list[np.ndarray] = []
+        self.eq_names: list[str] = []
+        self.W: np.ndarray | None = None
+        self.objectives: list[Objective] = []
+        self.G: list[np.ndarray] = []
+        self.h: list[np.ndarray] = []
+        self.ineq_names: list[str] = []
+        self.lb: np.ndarray | None = None
+        self.ub: np.ndarray | None = None
+        self.lb_names = [""] * n
+        self.ub_names = [""] * n
+        partial.update(A=self.A, b=self.b, G=self.G, h=self.h, objectives=self.objectives)
+
+    def equality(self, eq: Equality, name: str) -> None:
+        if eq.A.shape[1] != self.n:
+            raise TaskDefinitionError(
+                f"task {name!r}: equality rows have {eq.A.shape[1]} columns for {self.n} "
+                "joints")
+        _finite(eq.A, f"task {name!r}: equality matrix A", self.partial)
+        _finite(eq.b, f"task {name!r}: equality target b", self.partial)
+        self.A.append(eq.A)
+        self.b.append(eq.b)
+        self.eq_names += _qualified(eq.names, name)
+
+    def weight(self, wt, name: str) -> None:
+        wt = np.asarray(wt, dtype=np.float64)
+        if wt.shape != (self.n, self.n):
+            raise TaskDefinitionError(
+                f"task {name!r}: weight must be {self.n} x {self.n}, got {wt.shape}")
+        _finite(wt, f"task {name!r}: weight", self.partial)
+        self.W = wt.copy() if self.W is None else self.W + wt
+
+    def objective(self, ob: Objective, name: str) -> None:
+        if ob.gradient.shape != (self.n,):
+            raise TaskDefinitionError(
+                f"task {name!r}: gradient must have {self.n} entries, got {ob.gradient.shape}")
+        _finite(ob.gradient, f"task {name!r}: gradient", self.partial)
+        if ob.name != name:
+            ob = Objective(ob.gradient, ob.gain, adaptive=ob.adaptive, value=ob.value,
+                           name=name)
+        self.objectives.append(ob)
+
+    def inequality(self, iq: Inequality, name: str) -> None:
+        if iq.G is not None and iq.h is not None:
+            if iq.G.shape[1] != self.n:
+                raise TaskDefinitionError(
+                    f"task {name!r}: inequality rows have {iq.G.shape[1]} columns for "
+                    f"{self.n} joints")
+            _finite(iq.G, f"task {name!r}: inequality matrix G", self.partial)
+            if np.any(np.isnan(iq.h)):
+                raise NoSolutionFound(f"task {name!r}: inequality bound h is NaN",
+                                      problem=self.partial)
+            self.G.append(iq.G)
+            self.h.append(iq.h)
+            self.ineq_names += _qualified(iq.names, name)
+        for key, arr in (("lb", iq.lb), ("ub", iq.ub)):
+            if arr is not None:
+                self._bound(key, arr, name)
+
+    def _bound(self, key: str, arr: np.ndarray, name: str) -> None:
+        if arr.shape != (self.n,):
+            raise TaskDefinitionError(
+                f"task {name!r}: {key} must have {self.n} entries, got {arr.shape}")
+        if np.any(np.isnan(arr)):
+            raise NoSolutionFound(f"task {name!r}: bound {key} is NaN", problem=self.partial)
+        lower = key == "lb"
+        current = getattr(self, key)
+        if current is None:
+            current = np.full(self.n, -np.inf if lower else np.inf)
+            setattr(self, key, current)
+        names: list[str] = self.lb_names if lower else self.ub_names
+        for k in np.flatnonzero(arr > current if lower else arr < current):
+            current[k] = arr[k]
+            names[k] = f"{name}:{joint_name(int(k))}_{'min' if lower else 'max'}"
+
+    def problem(self, dt: float) -> TaskProblem:
+        n = self.n
+        W = np.eye(n) if self.W is None else 0.5 * (self.W + self.W.T)
+        return TaskProblem(
+            n=n, dt=dt, A=np.vstack(self.A) if self.A else np.zeros((0, n)),
+            b=np.concatenate(self.b) if self.b else np.zeros(0),
+            eq_names=tuple(self.eq_names), W=W, objectives=self.objectives,
+            G=np.vstack(self.G) if self.G else np.zeros((0, n)),
+            h=np.concatenate(self.h) if self.h else np.zeros(0),
+            ineq_names=tuple(self.ineq_names), lb=self.lb, ub=self.ub,
+            lb_names=self.lb_names, ub_names=self.ub_names)
+
+
+def _factor_weight(problem: TaskProblem) -> TaskProblem:
+    """Set ``W_cholesky`` (and ``W_diagonal`` for a diagonal ``W``); raises when ``W`` is not
+    positive definite."""
+    W = problem.W
+    d = np.diagonal(W)
+    if np.count_nonzero(W) == np.count_nonzero(d):  # diagonal: the common case
+        if not np.all(d > 0.0):
+            raise NoSolutionFound(f"the joint weight W is not positive definite (diagonal "
+                                  f"{d})", problem=problem.as_dict())
+        problem.W_cholesky = np.diag(np.sqrt(d))
+        problem.W_diagonal = d.copy()
+        return problem
+    try:
+        problem.W_cholesky = np.linalg.cholesky(W)
+    except np.linalg.LinAlgError:
+        raise NoSolutionFound("the joint weight W is not positive definite (eigenvalues "
+                              f"{np.linalg.eigvalsh(W)})", problem=problem.as_dict()) from None
+    return problem
+
+
+def build_problem(kin: Kinematics, stack: Sequence[Task], dt: float) -> TaskProblem:
+    """Evaluate every task of ``stack`` at ``kin`` and assemble a :class:`TaskProblem`."""
+    dt = check_dt(dt)
+    tasks = check_stack(stack)
+    q = np.asarray(kin.q, dtype=np.float64)
+    partial: dict = {"q": q, "dt": dt}
+    _finite(q, "the joint vector q", partial)
+    parts = _Assembly(q.shape[0], partial)
+    for task in tasks:
+        name = task.name
+        eq = task.equality(kin, dt)
+        if eq is not None:
+            parts.equality(eq, name)
+        wt = task.weight(kin)
+        if wt is not None:
+            parts.weight(wt, name)
+        ob = task.objective(kin)
+        if ob is not None:
+            parts.objective(ob, name)
+        iq = task.inequality(kin, dt)
+        if iq is not None:
+            parts.inequality(iq, name)
+    return _factor_weight(parts.problem(dt))

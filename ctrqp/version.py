@@ -1,0 +1,3 @@
+"""The ctrqp version."""
+
+__version__ = "0.2.0.dev0"
