@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ctrqp.errors import ConfigurationError, CtrqpError, ScenarioError
+from ctrqp.errors import ConfigurationError, CtrqpError, ScenarioError, SolverNotAvailable
 from ctrqp.robot import PRESETS
 
 __all__ = ["main", "metrics_table"]
@@ -49,8 +49,8 @@ def metrics_table(metrics: dict[str, dict]) -> str:
     """The comparison table of ``{controller: metrics}`` (see :meth:`SimulationResult.metrics`)."""
     cols = [("controller", 12), ("steps", 9), ("done", 5), ("mean err", 9), ("max err", 9),
             ("final err", 9), ("min index", 10), ("mean index", 10), ("min dist", 9),
-            ("peak |ω|", 9), ("peak |v|", 9), ("step ms", 8)]
-    units = ["", "", "", "mm", "mm", "mm", "", "", "mm", "rad/s", "mm/s", ""]
+            ("peak |ω|", 9), ("peak |v|", 9), ("guard", 6), ("step ms", 8)]
+    units = ["", "", "", "mm", "mm", "mm", "", "", "mm", "rad/s", "mm/s", "steps", ""]
     head = " ".join(f"{c:<{w}}" if i == 0 else f"{c:>{w}}" for i, (c, w) in enumerate(cols))
     unit = " ".join(f"{u:<{w}}" if i == 0 else f"{u:>{w}}"
                     for i, (u, (_, w)) in enumerate(zip(units, cols, strict=True)))
@@ -61,7 +61,9 @@ def metrics_table(metrics: dict[str, dict]) -> str:
                _fmt(m["mean_position_error"], 1e3), _fmt(m["max_position_error"], 1e3),
                _fmt(m["final_position_error"], 1e3), _g(m["min_index"]), _g(m["mean_index"]),
                _fmt(m["min_obstacle_distance"], 1e3, 2), _fmt(m["peak_rotation_speed"]),
-               _fmt(m["peak_translation_speed"], 1e3), _fmt(step_ms, 1.0, 1)]
+               _fmt(m["peak_translation_speed"], 1e3),
+               "-" if m.get("guard_events") is None else str(m["guard_events"]),
+               _fmt(step_ms, 1.0, 1)]
         lines.append(" ".join(f"{v:<{w}}" if i == 0 else f"{v:>{w}}"
                               for i, (v, (_, w)) in enumerate(zip(row, cols, strict=True))))
     return "\n".join(lines)
@@ -187,7 +189,10 @@ def _header(scn) -> str:
 
 def _cmd_run(args) -> int:
     scn = _load(args.file)
-    controller = scn.controller(args.controller)
+    try:
+        controller = scn.controller(args.controller)
+    except SolverNotAvailable as exc:
+        raise _UsageError(f"--controller: {exc}") from None
     _print(args.quiet, _header(scn))
     result = scn.run(controller, progress=not args.quiet, raise_on_failure=False)
     results = {controller.name: result}
@@ -298,17 +303,6 @@ _positive_int = _int_at_least(1)
 _non_negative_int = _int_at_least(0)
 
 
-def _controller(text: str) -> str:
-    from ctrqp.errors import SolverNotAvailable
-    from ctrqp.solvers import parse_spec
-
-    try:
-        parse_spec(text)
-    except SolverNotAvailable as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return text
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of :func:`main`."""
     p = argparse.ArgumentParser(
@@ -337,8 +331,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="simulate one controller on a task file")
     outputs(run, "write the recorded run (arrays and metrics) as JSON")
-    run.add_argument("--controller", type=_controller, default=None,
-                     help="tsgp, rr, dls, qp or qp:<backend> (default: the file's TSGP)")
+    run.add_argument("--controller", default=None,
+                     help="a controller the file lists (by name), or tsgp, rr, dls, qp, "
+                          "qp:<backend> (default: the file's TSGP)")
     run.set_defaults(func=_cmd_run)
 
     cmp_ = sub.add_parser("compare", help="run every controller of a task file and compare")

@@ -95,8 +95,7 @@ class Configuration:
         step = _checked_vector(qdot, self.robot.dof, "qdot") * check_dt(dt)
         q_new = self.q + step
         try:
-            self.robot.check_q(q_new)
-            self.robot.check_gamma_limits(q_new)
+            self.robot.check_q(q_new, strict=True)
         except ConfigurationError as exc:
             raise ConfigurationError(f"the step q + qdot dt leaves the joint space: {exc}"
                                      ) from None

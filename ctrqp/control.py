@@ -7,7 +7,11 @@ For each point of a desired tip trajectory the controller is given **one iterati
    <ctrqp.tasks.Task.set_target>`);
 2. ask the solver for ``q-dot`` at the current :class:`~ctrqp.configuration.Configuration`
    (it computes the kinematics the stack needs: Jacobians, Hessians, body points);
-3. integrate ``q <- q + q-dot dt`` (explicit Euler, the paper's single iteration) into the
+3. **the joint-space guard**, the same for every controller: a step that would leave the
+   joint space (:attr:`ctrqp.description.RobotDescription.joint_space`, with the margin
+   :data:`GUARD_MARGIN`) is scaled back along its direction to stay inside, and the event is
+   recorded (the fraction ``tau < 1`` of the step that was kept);
+4. integrate ``q <- q + q-dot dt`` (explicit Euler, the paper's single iteration) into the
    next configuration, warm-started from the current shape (the run follows one equilibrium
    branch).
 
@@ -17,12 +21,13 @@ The same loop written by hand::
     for target in trajectory.points:
         retarget(stack, target)
         out = solver.solve(cfg, stack, dt)
-        cfg = cfg.integrate(out.qdot, dt)
+        qdot, tau = guard(cfg, out.qdot, dt)
+        cfg = cfg.integrate(qdot, dt)
 
-:func:`simulate` runs it and records every state (:class:`~ctrqp.recorder.Recorder`). A
-failed shape solve, a step that leaves the joint space or a controller that cannot answer
-ends the run with :class:`~ctrqp.errors.SimulationError` naming the step and the reason; its
-``result`` keeps everything recorded before (``completed`` is ``False``).
+:func:`simulate` runs it and records every state (:class:`~ctrqp.recorder.Recorder`). A run
+stops only when the mechanics (no equilibrium at the new joints) or the controller fails:
+:class:`~ctrqp.errors.SimulationError` names the step and the reason, and its ``result``
+keeps everything recorded before (``completed`` is ``False``).
 """
 
 from __future__ import annotations
@@ -30,11 +35,12 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from ctrqp.configuration import Configuration
-from ctrqp.description import RobotDescription
+from ctrqp.description import JOINT_MARGIN, RobotDescription
 from ctrqp.errors import ConfigurationError, ConvergenceError, CtrqpError, SimulationError
 from ctrqp.indices import INDICES
 from ctrqp.recorder import Recorder, unit_direction
@@ -45,7 +51,12 @@ from ctrqp.solvers import Solver, make_solver
 from ctrqp.solvers.result import SolverResult
 from ctrqp.tasks import Task, check_stack
 
-__all__ = ["control_step", "retarget", "simulate"]
+__all__ = ["GUARD_MARGIN", "MAX_SPLITS", "Step", "control_step", "guard", "retarget",
+           "simulate"]
+
+GUARD_MARGIN = 0.5 * JOINT_MARGIN
+"""Distance (m) the guard keeps from the joint-space boundary: half the margin the limit-safe
+solvers keep (:data:`ctrqp.description.JOINT_MARGIN`), so that their steps never trigger it."""
 
 
 def retarget(stack: Sequence[Task], target) -> None:
@@ -55,12 +66,57 @@ def retarget(stack: Sequence[Task], target) -> None:
             task.set_target(np.array(target, dtype=float))
 
 
-def control_step(cfg: Configuration, stack: Sequence[Task], solver: Solver,
-                 dt: float) -> tuple[Configuration, SolverResult]:
-    """One iteration: ``q-dot`` from the solver at ``cfg``, then ``cfg.integrate(q-dot, dt)``.
-    Returns ``(next configuration, solver result)``."""
+def guard(cfg: Configuration, qdot: np.ndarray, dt: float,
+          margin: float = GUARD_MARGIN) -> tuple[np.ndarray, float]:
+    """``(tau q-dot, tau)`` with the largest ``tau`` in ``[0, 1]`` that keeps ``q + tau q-dot dt``
+    in the joint space, ``margin`` inside (or no closer than ``q`` already is)."""
+    tau = cfg.robot.joint_space.step_fraction(cfg.q, np.asarray(qdot) * dt, margin)
+    return np.asarray(qdot) * tau, tau
+
+
+MAX_SPLITS = 3
+"""How many times the step check may halve a step (down to ``dt / 2^3``)."""
+
+
+@dataclass(frozen=True)
+class Step:
+    """One iteration of the loop: the configuration reached, the solver's (first) answer,
+    the mean joint velocity applied over the step, the guard's smallest fraction ``guard``
+    (1: every step was kept whole) and how many times the step was halved (``splits``)."""
+
+    configuration: Configuration
+    result: SolverResult
+    qdot: np.ndarray
+    guard: float
+    splits: int = 0
+
+
+def control_step(cfg: Configuration, stack: Sequence[Task], solver: Solver, dt: float, *,
+                 splits: int = MAX_SPLITS) -> Step:
+    """One iteration: ``q-dot`` from the solver at ``cfg``, the joint-space guard, then
+    ``cfg.integrate(q-dot, dt)``.
+
+    **The step check** of solvers that have one (:attr:`Solver.step_check
+    <ctrqp.solvers.base.Solver.step_check>`, m): a step whose tip lands farther than that
+    from its own first-order prediction ``p + Jp q-dot dt`` crossed a nonlinearity the
+    Jacobian did not see -- a curvature transition passing a tube end (the forward map has a
+    kink there), a near-singular configuration, a large null-space motion. Then only the
+    first half of the step is taken and the solver asked again, at the point reached, for the
+    remaining half interval (up to ``splits`` times).
+    """
+    check = solver.step_check
     out = solver.solve(cfg, stack, dt)
-    return cfg.integrate(out.qdot, dt), out
+    qdot, tau = guard(cfg, out.qdot, dt)
+    nxt = cfg.integrate(qdot, dt)
+    if check is None or splits == 0:
+        return Step(nxt, out, qdot, tau)
+    predicted = cfg.tip + cfg.kinematics().Jp @ (qdot * dt)
+    if np.linalg.norm(nxt.tip - predicted) <= check:
+        return Step(nxt, out, qdot, tau)
+    half = cfg.integrate(qdot, 0.5 * dt)
+    rest = control_step(half, stack, solver, 0.5 * dt, splits=splits - 1)
+    mean = (rest.configuration.q - cfg.q) / dt
+    return Step(rest.configuration, out, mean, min(tau, rest.guard), rest.splits + 1)
 
 
 def _reason(exc: CtrqpError) -> str:
@@ -136,8 +192,9 @@ def simulate(robot: RobotDescription, q0, trajectory: Trajectory | np.ndarray,
             t0 = time.perf_counter()
             try:
                 retarget(stack, target)
-                cfg, out = control_step(cfg, stack, step_solver, dt)
-                rec.record(cfg, out, target, stack, t0)
+                step = control_step(cfg, stack, step_solver, dt)
+                cfg = step.configuration
+                rec.record(cfg, step.result, step.qdot, step.guard, target, stack, t0)
             except CtrqpError as exc:
                 return fail(k, _reason(exc), exc)
             bar.update(rec.rows["position_error"][-1])

@@ -14,6 +14,7 @@ its public :attr:`RobotDescription.tube_table` and joint-space helpers, and
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -22,8 +23,8 @@ from numpy.typing import ArrayLike
 
 from ctrqp.errors import ConfigurationError, RobotDefinitionError
 
-__all__ = ["DEFAULT_MAX_STEP", "ENDS_TOLERANCE", "RobotDescription", "Tube", "joint_name",
-           "joint_names"]
+__all__ = ["DEFAULT_MAX_STEP", "ENDS_TOLERANCE", "JOINT_MARGIN", "JointSpace", "RobotDescription",
+           "Tube", "joint_name", "joint_names"]
 
 
 DEFAULT_MAX_STEP = 0.003
@@ -34,6 +35,47 @@ ENDS_TOLERANCE = 1e-12
 the next outer one and still count as ending with it (``beta_i = s_e,i - l_i`` is not exact
 in floating point; the core then treats the two ends as equal), and an exposed length or a
 base may pass its limit by this much."""
+
+
+JOINT_MARGIN = 1e-4
+"""Distance (m) that limit-safe steps keep from the joint-space boundary (where the adaptive
+joint-limit weight is infinite): the default margin of :meth:`JointSpace.step_rows`."""
+
+
+@dataclass(frozen=True)
+class JointSpace:
+    """The joint space as a polytope ``G q <= c`` (``alpha`` free); ``names`` label the rows.
+
+    With ordered bases the rows are the box ``lo <= gamma <= hi`` of
+    :attr:`RobotDescription.gamma_bounds` (``gamma`` is affine in ``q``); without, the gamma
+    limits and ``beta_i <= 0``.
+    """
+
+    G: np.ndarray
+    c: np.ndarray
+    names: tuple[str, ...]
+
+    def slack(self, q: np.ndarray) -> np.ndarray:
+        """``c - G q`` (m): >= 0 inside."""
+        return self.c - self.G @ q
+
+    def step_rows(self, q: np.ndarray, dt: float, margin: float = JOINT_MARGIN
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """``(G, h)`` with ``G q-dot <= h`` keeping every row ``margin`` inside over the step
+        ``dt``, or, where it is already closer, no closer: ``G (q + dt q-dot) <=
+        max(c - margin, G q)``. ``q-dot = 0`` always satisfies them."""
+        return self.G, np.maximum(self.slack(q) - margin, 0.0) / dt
+
+    def step_fraction(self, q: np.ndarray, step: np.ndarray, margin: float = JOINT_MARGIN
+                      ) -> float:
+        """The largest ``tau`` in ``[0, 1]`` with ``q + tau step`` inside the rows of
+        :meth:`step_rows` (a ratio test; 1 when the whole step stays inside)."""
+        room = np.maximum(self.slack(q) - margin, 0.0)
+        rate = self.G @ step
+        tau = 1.0
+        for k in np.flatnonzero(rate > room):
+            tau = min(tau, float(room[k] / rate[k]))
+        return max(tau, 0.0)
 
 
 @dataclass(frozen=True)
@@ -75,13 +117,15 @@ class Tube:
         if self.curvature < 0:
             raise RobotDefinitionError(
                 f"curvature must be >= 0 (the bending plane is set by alpha), got {self.curvature}")
-        with np.errstate(over="ignore"):
+        with np.errstate(over="ignore", under="ignore"):
             derived = [float(np.float64(self.outer_diameter) ** 4 * self.youngs_modulus),
-                       float(np.float64(self.outer_diameter) ** 4 * self.shear_modulus)]
-        if not all(math.isfinite(v) for v in derived):
+                       float(np.float64(self.outer_diameter) ** 4 * self.shear_modulus),
+                       self.bending_stiffness, self.torsional_stiffness]
+        if not all(math.isfinite(v) and v > 0.0 for v in derived):
             raise RobotDefinitionError(
-                f"bending/torsional stiffness overflow for outer diameter "
-                f"{self.outer_diameter} and moduli {self.youngs_modulus}, {self.shear_modulus}")
+                f"bending/torsional stiffness over- or underflows for outer diameter "
+                f"{self.outer_diameter}, inner diameter {self.inner_diameter} and moduli "
+                f"{self.youngs_modulus}, {self.shear_modulus}")
         if self.gamma_min < 0 or not self.gamma_min < self.gamma_max:
             raise RobotDefinitionError(
                 f"joint limits need 0 <= gamma_min < gamma_max, got [{self.gamma_min}, "
@@ -195,6 +239,30 @@ class RobotDescription:
             hi = np.minimum(hi, span)
         return lo, hi
 
+    @functools.cached_property
+    def joint_space(self) -> JointSpace:
+        """The joint space of :meth:`check_q` with ``strict`` as a polytope (see
+        :class:`JointSpace`)."""
+        n, dof = self.n, self.dof
+        D = np.zeros((n, dof))  # gamma = D q + e
+        for i in range(n):
+            D[i, 2 * i + 1] = 1.0
+            if i + 1 < n:
+                D[i, 2 * i + 3] = -1.0
+        e = self.lengths - np.r_[self.lengths[1:], 0.0]
+        lo, hi = self.gamma_bounds if self.ordered_bases else self.gamma_limits
+        rows = [-D, D]
+        c = [e - lo, hi - e]
+        names = [f"gamma_{i + 1}_min" for i in range(n)] + [f"gamma_{i + 1}_max" for i in range(n)]
+        if not self.ordered_bases:
+            rows.append(np.eye(dof)[1::2])
+            c.append(np.zeros(n))
+            names += [f"beta_{i + 1}_max" for i in range(n)]
+        G, cc = np.vstack(rows), np.concatenate(c)
+        keep = np.isfinite(cc)
+        return JointSpace(G[keep], cc[keep], tuple(nm for nm, k in zip(names, keep, strict=True)
+                                                   if k))
+
     def check_q(self, q: ArrayLike, *, strict: bool = False) -> np.ndarray:
         """Validate a joint vector and return it as a float array.
 
@@ -230,14 +298,9 @@ class RobotDescription:
             self._check_limits(arr)
         return arr
 
-    def check_gamma_limits(self, q: np.ndarray) -> None:
-        """Raise :class:`ConfigurationError` naming the tube when an exposed length of ``q`` is
-        outside ``[gamma_min, gamma_max]``."""
-        _check_box(self.exposed_lengths(q, check=False), *self.gamma_limits, "its limits")
-
     def _check_limits(self, q: np.ndarray) -> None:
-        self.check_gamma_limits(q)
         gamma = self.exposed_lengths(q, check=False)
+        _check_box(gamma, *self.gamma_limits, "its limits")
         if self.ordered_bases:
             betas = q[1::2]
             for i in range(self.n - 1):

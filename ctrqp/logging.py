@@ -29,6 +29,8 @@ entity path                         archetype          content
 ``<c>/joints/position``             Scalars            ``q`` (2n series)
 ``<c>/solver/time``                 Scalars            controller time per step (s)
 ``<c>/solver/active``               Scalars            number of active rows / constraints
+``<c>/solver/guard``                Scalars            fraction of the step the joint-space
+                                                       guard kept (< 1: a guard event)
 ==================================  =================  ======================================
 
 Series names are logged once, statically, with ``SeriesLines``. Undefined values (NaN, e.g.
@@ -128,6 +130,7 @@ def log_result(rec, result, *, obstacles=None, ellipsoid_scale: float = DEFAULT_
         rec.log(f"{base}/metrics/{name}", rr.SeriesLines(names=[name]), static=True)
     rec.log(f"{base}/solver/time", rr.SeriesLines(names=["solve_time"]), static=True)
     rec.log(f"{base}/solver/active", rr.SeriesLines(names=["active"]), static=True)
+    rec.log(f"{base}/solver/guard", rr.SeriesLines(names=["guard"]), static=True)
 
     tips = np.asarray(result.tip, dtype=float).reshape(-1, 3)
     for k in range(result.steps):
@@ -156,6 +159,7 @@ def log_result(rec, result, *, obstacles=None, ellipsoid_scale: float = DEFAULT_
         if math.isfinite(t):
             rec.log(f"{base}/solver/time", rr.Scalars(t))
         rec.log(f"{base}/solver/active", rr.Scalars(float(result.n_active[k])))
+        rec.log(f"{base}/solver/guard", rr.Scalars(float(result.guard[k])))
     return base
 
 

@@ -55,9 +55,10 @@ class Recorder:
         """Note the start configuration's tip."""
         self.result.tip0 = cfg.tip
 
-    def record(self, cfg: Configuration, out: SolverResult, target: np.ndarray,
-               stack: Sequence[Task], step_start: float) -> None:
-        """Record the state ``cfg`` reached by applying ``out.qdot`` toward ``target``."""
+    def record(self, cfg: Configuration, out: SolverResult, qdot: np.ndarray, guard: float,
+               target: np.ndarray, stack: Sequence[Task], step_start: float) -> None:
+        """Record the state ``cfg`` reached by applying ``qdot`` (the solver's ``out.qdot``
+        times the guard's fraction ``guard``) toward ``target``."""
         shape = cfg.shape
         contact = None if self.query is None else self.query.contacts(shape)[0]
         extra = () if contact is None else (contact.s,)
@@ -69,7 +70,8 @@ class Recorder:
         dist, s_min, p_min = clearance(shape, self.obstacles)
         tip = shape.tip_position
         row["q"].append(cfg.q.copy())
-        row["qdot"].append(np.asarray(out.qdot, dtype=float))
+        row["qdot"].append(np.asarray(qdot, dtype=float))
+        row["guard"].append(float(guard))
         row["tip"].append(tip)
         row["target"].append(np.array(target))
         row["position_error"].append(float(np.linalg.norm(tip - target)))

@@ -17,7 +17,7 @@ __all__ = ["STEP_FIELDS", "SimulationResult", "named_results", "to_jsonable"]
 
 STEP_FIELDS = ("q", "qdot", "tip", "target", "position_error", "obstacle_distance",
                "closest_point", "closest_arc_length", "n_active", "solve_time", "step_time",
-               "alpha", "residual")
+               "alpha", "residual", "guard")
 """The per-step arrays every result has (the registered indices come on top)."""
 
 
@@ -31,7 +31,9 @@ class SimulationResult:
     ``closest_point`` (k x 3) and ``closest_arc_length`` of the backbone point nearest the
     obstacles, ``active`` (names of the active constraints), ``n_active``, ``solve_time``
     (controller time, s), ``step_time`` (whole step, s), ``alpha`` (null-space gain the
-    solver used, NaN if none), ``residual`` (solver's equality residual), and every
+    solver used, NaN if none), ``residual`` (solver's equality residual), ``guard`` (the
+    fraction of the solver's step the joint-space guard kept: 1, or less at a guard event,
+    see :mod:`ctrqp.control`), and every
     registered index (:mod:`ctrqp.indices`) in ``indices[name]``, also readable as an
     attribute (``result.vmi``). ``backbones`` (list of M x 3) and ``tip_jacobian``
     (k x 3 x 2n) feed the rerun recording. ``index_name`` names the scenario's optimised
@@ -132,6 +134,7 @@ class SimulationResult:
             "peak_translation_speed": float(np.max(np.abs(tra))),
             "peak_joint_speed_step": int(np.argmax(self.joint_speed)),
             "mean_solve_time": _stat(np.mean, self.solve_time),
+            "guard_events": int(np.count_nonzero(self.guard < 1.0)),
         }
 
     def _labels(self) -> dict[str, Any]:
@@ -175,7 +178,8 @@ class SimulationResult:
                   wall_time=float(d.get("wall_time", 0.0)), active=list(d.get("active", [])))
         for name in STEP_FIELDS:
             res.arrays[name] = (np.array(d[name], dtype=int) if name == "n_active"
-                                else _floats(d[name]))
+                                else _floats(d[name]) if name in d
+                                else np.ones(len(d["q"])))  # guard: files of 0.1 had none
         res.indices = {name: _floats(d[name]) for name in index_names() if name in d}
         if "backbones" in d:
             res.backbones = [_floats(b) for b in d["backbones"]]
@@ -191,7 +195,8 @@ class SimulationResult:
 _METRIC_KEYS = ("mean_position_error", "max_position_error", "final_position_error",
                 "min_index", "mean_index", "max_index", "min_vmi_weighted", "mean_vmi_weighted",
                 "min_obstacle_distance", "peak_joint_speed", "peak_rotation_speed",
-                "peak_translation_speed", "peak_joint_speed_step", "mean_solve_time")
+                "peak_translation_speed", "peak_joint_speed_step", "mean_solve_time",
+                "guard_events")
 
 
 def _stat(fn, arr) -> float | None:

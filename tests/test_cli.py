@@ -111,25 +111,33 @@ def test_malformed_task_file_exits_2_with_file_and_key(tmp_path, capsys):
 
 
 def test_unknown_controller_is_a_usage_error(capsys):
-    with pytest.raises(SystemExit) as info:
-        main(["run", str(TASKS / "load.toml"), "--controller", "lqr"])
-    assert info.value.code == 2
-    assert "lqr" in capsys.readouterr().err
+    assert main(["run", str(TASKS / "load.toml"), "--controller", "lqr"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("ctrqp: error: --controller:") and "lqr" in err
 
 
 def test_a_failed_run_exits_1_and_still_writes(tmp_path, capsys):
-    text = (TASKS / "load.toml").read_text().replace(
-        "end = [0.0106066, 0.0, 0.0106066]", "end = [0.0, 0.0, 0.5]").replace(
-        "points = 20", "points = 2")
-    far = tmp_path / "far.toml"
-    far.write_text(text)
-    path = tmp_path / "far.json"
-    rc = main(["run", str(far), "--controller", "rr", "--json", str(path), "--quiet"])
+    text = (TASKS / "load.toml").read_text() + "\n[[controllers]]\ntype = \"dls\"\n" \
+        "name = \"undamped\"\ndamping = 0.0\njoint_weight = 0.0\n"
+    bad = tmp_path / "undamped.toml"
+    bad.write_text(text)
+    path = tmp_path / "undamped.json"
+    rc = main(["run", str(bad), "--controller", "undamped", "--json", str(path), "--quiet"])
     assert rc == 1
     err = capsys.readouterr().err
-    assert "rr: step 0 of 2" in err
+    assert "undamped: step 0 of 20" in err and "damping" in err
     data = json.loads(path.read_text())
     assert data["metrics"]["completed"] is False and data["metrics"]["steps"] == 0
+
+
+def test_an_unreachable_trajectory_is_refused_before_the_run(tmp_path, capsys):
+    text = (TASKS / "load.toml").read_text().replace(
+        "end = [0.0106066, 0.0, 0.0106066]", "end = [0.0, 0.0, 0.5]")
+    far = tmp_path / "far.toml"
+    far.write_text(text)
+    assert main(["run", str(far), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "far.toml: trajectory: point" in err and "out of reach" in err
 
 
 def test_bench_step(tmp_path, capsys):

@@ -51,6 +51,7 @@ def synthetic(controller: str = "tsgp", steps: int = 7, *, obstacles: bool = Tru
     res.step_time = 1e-3 * (1 + k)
     res.alpha = np.full(steps, 0.5)
     res.residual = np.zeros(steps)
+    res.guard = np.where(k == 2, 0.5, 1.0)
     res.backbones = [np.column_stack([np.zeros(5), 0.001 * j * np.ones(5),
                                       np.linspace(0, 0.1, 5)]) for j in range(steps)]
     res.tip_jacobian = rng.normal(size=(steps, 3, 6)) * 0.05
@@ -89,7 +90,7 @@ def test_record_and_read_back(tmp_path):
                     "metrics/position_error", "metrics/vmi", "metrics/vmi_weighted",
                     "metrics/oriented_vmi", "metrics/oriented_cmi",
                     "metrics/obstacle_distance", "joints/velocity", "joints/position",
-                    "solver/time", "solver/active"):
+                    "solver/time", "solver/active", "solver/guard"):
             entry = data[f"/{prefix}/{ent}"]
             assert entry["step"] == list(range(7)), ent
         # static parts
@@ -110,6 +111,8 @@ def test_record_and_read_back(tmp_path):
         np.testing.assert_array_equal(t[:, 0], res.solve_time)
         _, n = scalar_series(data, f"{prefix}/solver/active")
         np.testing.assert_array_equal(n[:, 0], res.n_active)
+        _, g = scalar_series(data, f"{prefix}/solver/guard")
+        np.testing.assert_array_equal(g[:, 0], res.guard)
     names = data["/tsgp/joints/velocity"]["static"]["SeriesLines:names"]
     assert names == ["alpha_1", "beta_1", "alpha_2", "beta_2", "alpha_3", "beta_3"]
     # geometry: float32 in the file

@@ -183,6 +183,21 @@ def test_obstacles_load_metrics_and_controller_options():
     assert scn.controller("tsgp").kind == "tsgp"
 
 
+def test_paper_forms_from_a_task_file():
+    """``limits = false`` in a controller entry gives the paper's exact RR / TSGP; the
+    default entries are the limit-safe forms."""
+    data = minimal()
+    data["controllers"] = [{"type": "rr"}, {"type": "rr", "name": "paper-rr", "limits": False},
+                           {"type": "tsgp"},
+                           {"type": "tsgp", "name": "paper-tsgp", "limits": False}]
+    scn = parse_scenario(data)
+    assert scn.controller("rr").make().limits is True
+    assert scn.controller("paper-rr").make().limits is False
+    tsgp, paper = scn.controller("tsgp").make(), scn.controller("paper-tsgp").make()
+    assert tsgp.limits and tsgp.step_check is not None
+    assert not paper.limits and paper.step_check is None
+
+
 def test_obstacle_task_gets_the_cloud_and_body_vmi_refers_to_it():
     data = minimal()
     data["obstacles"] = [{"type": "cuboid", "center": [0.0, 0.05, 0.1],

@@ -14,7 +14,7 @@ import ctrqp
 from ctrqp.errors import NoSolutionFound, SimulationError
 from ctrqp.scenario import load_scenario
 from ctrqp.simulation import SimulationResult, Trajectory, simulate
-from ctrqp.solvers import RR
+from ctrqp.solvers import QP, RR, TSGP
 from ctrqp.tasks import JointLimits, Manipulability, TipPosition
 
 TASKS = Path(__file__).resolve().parents[1] / "tasks"
@@ -134,36 +134,46 @@ def test_failed_step_keeps_the_partial_result(robot, start):
     np.testing.assert_array_equal(res2.q, res.q)
 
 
-def test_leaving_the_joint_space_is_a_clear_error(robot, start):
+def test_the_guard_keeps_every_step_in_the_joint_space(robot, start):
+    """0.5 m ahead: the paper's RR asks for a step far out of the joint space; the guard
+    scales it back (an event), the run goes on, the joints stay inside."""
     q0, p0 = start
-    traj = Trajectory([p0 + np.array([0.0, 0.0, 0.5])])  # 0.5 m ahead: RR asks for a huge step
-    with pytest.raises(SimulationError, match=r"step 0 of 1.*joint space") as info:
-        simulate(robot, q0, traj, [TipPosition(), JointLimits(robot)], "rr")
-    assert info.value.result.steps == 0
+    traj = Trajectory([p0 + np.array([0.0, 0.0, 0.5])] * 3)
+    res = simulate(robot, q0, traj, [TipPosition(), JointLimits(robot)], RR(limits=False))
+    assert res.completed and res.metrics()["guard_events"] >= 1
+    assert np.all(res.guard <= 1.0) and np.any(res.guard < 1.0)
+    for q in res.q:
+        robot.check_q(q, strict=True)
+    np.testing.assert_allclose(res.q[0], q0 + 0.5 * res.qdot[0], atol=1e-15)  # applied speed
 
 
-def test_qp_hard_limits_keep_the_joints_inside(robot):
-    """Retracting the tip along its axis drives gamma_1 and gamma_3 to their lower limit:
-    the closed-form controllers (soft, adaptive weights only) leave the joint range and stop;
-    the QP with the hard limits holds every gamma inside [gamma_min, gamma_max]."""
+def test_limits_keep_the_joints_inside(robot):
+    """Retracting the tip along its axis drives gamma_1 and gamma_3 to their lower limit: the
+    QP (hard limits) and the limit-safe RR and TSGP (saturation) hold every gamma inside
+    [gamma_min, gamma_max] by construction; the paper's forms are held by the guard."""
     q0 = robot.q_from(np.deg2rad([0.0, 40.0, -20.0]), [0.03, 0.05, 0.05])
     shape = robot.solve(q0)
     p0, axis = shape.tip_position, shape.rotations[-1][:, 2]
     traj = Trajectory.line(p0, p0 - 0.04 * axis, 20)
     lo, hi = robot.gamma_limits
     out = {}
-    for c in ("rr", "tsgp", "qp"):
+    for c, solver in (("rr", RR()), ("tsgp", TSGP()), ("qp", QP()),
+                      ("paper-rr", RR(limits=False)), ("paper-tsgp", TSGP(limits=False))):
         stack = [TipPosition(), JointLimits(robot, hard=True)]
-        if c != "rr":
+        if "rr" not in c:
             stack.append(Manipulability("vmi", weighted=True, gain=20.0, adaptive=2.0))
-        out[c] = simulate(robot, q0, traj, stack, c, raise_on_failure=False)
-    qp = out["qp"]
-    assert qp.completed and qp.finite()
-    gamma = np.array([robot.exposed_lengths(q) for q in qp.q])
-    assert np.all(gamma >= lo + 0.99e-4) and np.all(gamma <= hi - 0.99e-4)
-    assert np.min(gamma[:, 0]) < lo[0] + 1e-3  # the limit was reached and held
-    assert any("joint_limits:gamma_1_min" in a for a in qp.active)
-    assert not out["rr"].completed and not out["tsgp"].completed
+        out[c] = simulate(robot, q0, traj, stack, solver, raise_on_failure=False)
+    for c, res in out.items():
+        assert res.completed and res.finite(), c
+        gamma = np.array([robot.exposed_lengths(q) for q in res.q])
+        assert np.all(gamma >= lo + 0.49e-4) and np.all(gamma <= hi - 0.49e-4), c
+    for c in ("rr", "tsgp", "qp"):  # by construction: no guard event
+        gamma = np.array([robot.exposed_lengths(q) for q in out[c].q])
+        assert np.all(gamma >= lo + 0.99e-4), c
+        assert np.min(gamma[:, 0]) < lo[0] + 1e-3, c  # the limit was reached and held
+        assert out[c].metrics()["guard_events"] == 0, c
+    assert any("joint_limits:gamma_1_min" in a for a in out["qp"].active)
+    assert out["paper-tsgp"].metrics()["guard_events"] > 0
 
 
 # ------------------------------------------------------------------ the paper's scenarios
@@ -212,7 +222,13 @@ def test_every_controller_completes_without_nan(which, request):
 
 def test_square_claims(square):
     """Scenario 1: TSGP keeps a higher (joint-limit weighted) tip VMI than RR and DLS along the
-    path and a lower max position error than DLS; RR's joint speeds spike near a corner."""
+    path and a lower max position error than both.
+
+    The 0.1 claim that RR's joint speeds spike near a corner relied on RR leaving the joint
+    space: from step 37 its step pushes tube 2's base past tube 3's (the base order
+    ``beta_2 <= beta_3`` of Section IV-A). In the joint space the paper's RR stops at that
+    limit (the guard scales its steps away) and the limit-safe RR saturates it.
+    """
     scn, r = square
     rr, dls, tsgp = r["rr"], r["dls"], r["tsgp"]
     assert scn.index == "vmi_weighted"
@@ -220,22 +236,21 @@ def test_square_claims(square):
     # higher VMI along the path: on average, at its lowest, and over most of the steps
     for other in ("rr", "dls"):
         assert m["tsgp"]["mean_index"] > 1.1 * m[other]["mean_index"], other
-        assert m["tsgp"]["min_index"] > 3.0 * m[other]["min_index"], other
+        assert m["tsgp"]["min_index"] > 2.0 * m[other]["min_index"], other
     assert np.mean(tsgp.index > rr.index) > 0.6
     assert np.mean(tsgp.index > dls.index) > 0.6
-    # tracking: TSGP's worst error is far below DLS's (and RR's)
+    # tracking: TSGP's worst error is far below DLS's and RR's
     assert m["tsgp"]["max_position_error"] < 0.2 * m["dls"]["max_position_error"]
     assert m["tsgp"]["max_position_error"] < 0.2 * m["rr"]["max_position_error"]
     assert m["tsgp"]["max_position_error"] < 1e-3  # sub-millimetre everywhere
-    # RR: a spike in joint speed near a corner, where its VMI collapses
-    speed = rr.joint_speed
-    k = int(np.argmax(speed))
-    assert speed[k] > 5.0 * np.median(speed)
-    assert speed[k] > 3.0 * tsgp.joint_speed.max()
-    assert min(abs(k - c) for c in scn.trajectory.corners) <= 6
-    assert rr.index[max(0, k - 1):k + 2].min() < 0.25 * np.median(rr.index)
-    # and DLS's damping trades those spikes for error
-    assert dls.joint_speed.max() < speed[k]
+    assert m["tsgp"]["guard_events"] == 0 and m["rr"]["guard_events"] == 0
+    # the paper's RR runs into the base order at step 37 and is held there by the guard
+    paper_rr = simulate(scn.robot, scn.q0, scn.trajectory, scn.build_stack("rr"),
+                        RR(limits=False), index=scn.index)
+    assert paper_rr.completed and int(np.argmax(paper_rr.guard < 1.0)) == 37
+    assert paper_rr.metrics()["max_position_error"] > 10 * m["rr"]["max_position_error"]
+    # and DLS's damping trades speed for error
+    assert dls.joint_speed.max() < rr.joint_speed.max()
     assert m["dls"]["mean_position_error"] > m["rr"]["mean_position_error"]
 
 

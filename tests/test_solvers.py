@@ -162,7 +162,10 @@ def test_public_surface():
     qdot_qp = QP("proxqp").solve(kin, stack, dt=0.5)
     assert np.asarray(qdot_tsgp).shape == (6,)
     assert close(qdot_qp, qdot_tsgp, "proxqp")
-    assert qdot_tsgp.alpha == 0.5 and qdot_tsgp.residual < 1e-12
+    # the drift bound scales the gain 0.5 down; the paper's form keeps it
+    assert 0.0 < qdot_tsgp.alpha < 0.5 and qdot_tsgp.residual < 1e-12
+    assert qdot_tsgp.alpha == pytest.approx(0.5 * qdot_tsgp.info["drift_scale"])
+    assert TSGP(limits=False).solve(kin, stack, dt=0.5).alpha == 0.5
     assert qdot_qp.active == ("tip:x", "tip:y", "tip:z")
     assert qdot_tsgp.solve_time > 0.0 and qdot_qp.backend_time > 0.0
 
@@ -288,10 +291,14 @@ def kkt_on_active_set(result):
 def test_qp_keeps_joint_limits_that_tsgp_breaks(robot, backend):
     kin, stack = near_limit_stack(robot)
     dt = 0.5
-    tsgp = TSGP().solve(kin, stack, dt)
+    tsgp = TSGP(limits=False).solve(kin, stack, dt)  # the paper's form
     assert "joint_limits:gamma_1_max" in tsgp.violated
     gamma_tsgp = robot.exposed_lengths(kin.q + dt * np.asarray(tsgp), check=False)
     assert gamma_tsgp[0] > robot.gamma_limits[1][0]  # TSGP leaves the limit
+    for safe in (TSGP().solve(kin, stack, dt), RR().solve(kin, stack, dt)):
+        assert safe.violated == ()
+        assert "joint_limits:gamma_1_max" in safe.active
+        assert safe.residual < 1e-6 * np.linalg.norm(safe.problem.b)  # tracking kept
     got = QP(backend).solve(kin, stack, dt)
     assert got.violated == ()
     assert "joint_limits:gamma_1_max" in got.active
@@ -333,11 +340,13 @@ def test_qp_honours_velocity_limits_and_random_active_sets(robot, shapes, backen
     shape = shapes[0]
     stack = real_stacks(robot, shape)["vmi"]
     kin = prepare(robot, shape.q, stack, guess=shape)
-    free = TSGP().solve(kin, stack, 0.5)
+    free = TSGP(limits=False).solve(kin, stack, 0.5)
     limit = 0.5 * np.max(np.abs(np.asarray(free)[0::2]))
     limited = [*stack, VelocityLimits(rotation=limit)]
-    tsgp = TSGP().solve(kin, limited, 0.5)
+    tsgp = TSGP(limits=False).solve(kin, limited, 0.5)
     assert tsgp.violated
+    safe = TSGP().solve(kin, limited, 0.5)
+    assert safe.violated == () and np.all(np.abs(np.asarray(safe)[0::2]) <= limit * (1 + 1e-9))
     got = QP(backend).solve(kin, limited, 0.5)
     assert got.violated == ()
     assert np.all(np.abs(np.asarray(got)[0::2]) <= limit * (1 + 1e-7))
@@ -380,8 +389,8 @@ def test_adaptive_alpha_balances_the_motions(robot, shapes):
         stack = [TipPosition(target), JointLimits(robot),
                  Manipulability("vmi", weighted=True, gain=1e9, adaptive=rule)]
         kin = prepare(robot, shape.q, stack, guess=shape)
-        result = TSGP().solve(kin, stack, 0.5)
-        primary = np.asarray(RR().solve(kin, stack, 0.5))
+        result = TSGP(limits=False).solve(kin, stack, 0.5)
+        primary = np.asarray(RR(limits=False).solve(kin, stack, 0.5))
         null = np.asarray(result) - primary
         W = result.problem.W
 
@@ -392,9 +401,11 @@ def test_adaptive_alpha_balances_the_motions(robot, shapes):
         assert abs(null @ W @ primary) < 1e-9 * wn(null) * wn(primary)
         capped = [stack[0], stack[1], Manipulability("vmi", weighted=True, gain=1e-6,
                                                      adaptive=rule)]
-        assert TSGP().solve(kin, capped, 0.5).alpha == pytest.approx(1e-6)
-        qp = QP().solve(kin, stack, 0.5)
+        assert TSGP(limits=False).solve(kin, capped, 0.5).alpha == pytest.approx(1e-6)
+        qp = QP(max_drift=None).solve(kin, stack, 0.5)
         assert qp.alpha == pytest.approx(result.alpha)
+        assert QP().solve(kin, stack, 0.5).alpha == pytest.approx(
+            TSGP().solve(kin, stack, 0.5).alpha)
 
 
 def test_qp_without_rows_is_the_weighted_gradient():
@@ -413,16 +424,19 @@ def test_singular_rows_raise_with_the_problem(robot, shapes):
     target = shape.tip_position + np.array([0.001, 0, 0])
     stack = [TipPosition(target), TipPosition(target, name="again")]
     kin = prepare(robot, shape.q, stack, guess=shape)
-    for solver in (RR(), TSGP()):
+    for solver in (RR(limits=False), TSGP(limits=False)):
         with pytest.raises(NoSolutionFound, match="condition number") as info:
             solver.solve(kin, stack, 0.5)
         assert info.value.problem["A"].shape == (6, 6)
+    for solver in (RR(), TSGP()):  # limit-safe: the least-squares answer, no failure
+        out = solver.solve(kin, stack, 0.5)
+        np.testing.assert_allclose(out.qdot, RR().solve(kin, stack[:1], 0.5).qdot, atol=1e-9)
     # more rows than joints
     R = shape.rotations[-1]
     over = [TipPosition(target, orientation=R), BodyVelocity(0.05, [0.0, 0.0, 0.0])]
     kin = prepare(robot, shape.q, over, guess=shape)
     with pytest.raises(NoSolutionFound):
-        TSGP().solve(kin, over, 0.5)
+        TSGP(limits=False).solve(kin, over, 0.5)
     # DLS without damping on a redundant robot
     kin = prepare(robot, shape.q, stack[:1], guess=shape)
     with pytest.raises(NoSolutionFound, match="damping"):
@@ -506,10 +520,13 @@ def test_base_class_defaults_give_nothing():
             return Inequality(lb=np.full(6, -0.5), ub=np.full(6, 0.5))
 
     stack = [Rows(name="rows"), Bounds(name="box")]
-    r = TSGP().solve(synthetic_kin(), stack, 0.1)
+    r = TSGP(limits=False).solve(synthetic_kin(), stack, 0.1)
     np.testing.assert_allclose(r, [1, -1, 0, 0, 0, 0], atol=1e-15)
     assert r.active == ("rows:row0", "rows:row1")
     assert set(r.violated) == {"box:alpha_1_max", "box:beta_1_min"}
+    safe = TSGP().solve(synthetic_kin(), stack, 0.1)  # the rows cannot be met: scaled
+    np.testing.assert_allclose(safe, [0.5, -0.5, 0, 0, 0, 0], atol=1e-12)
+    assert safe.violated == () and safe.info["scale"] == pytest.approx(0.5)
     with pytest.raises(NoSolutionFound):
         QP().solve(synthetic_kin(), stack, 0.1)
 

@@ -15,7 +15,7 @@ from ctrqp.indices import INDICES
 from ctrqp.robot import PRESETS, Robot, Tube, preset
 from ctrqp.scenario.model import ControllerSpec, Scenario, TaskSpec
 from ctrqp.scenario.table import Table, list_of_tables
-from ctrqp.scene import Cuboid, Obstacle, PointCloud, Trajectory
+from ctrqp.scene import Cuboid, Obstacle, PointCloud, Trajectory, clearance
 from ctrqp.solvers import SOLVERS, parse_spec
 from ctrqp.tasks import task_types
 
@@ -56,8 +56,10 @@ def parse_scenario(data: dict, *, source: str = "<scenario>",
                             f"under the load: {exc}") from exc
 
     trajectory = _parse_trajectory(top.sub("trajectory"), tip0)
+    _check_reach(source, robot, trajectory)
     obstacles = tuple(_parse_obstacle(Table(source, f"obstacles[{i}]", o), tip0)
                       for i, o in enumerate(list_of_tables(top, "obstacles", [])))
+    _check_clear(source, robot.solve(q0, wrench), obstacles)
     metrics = top.sub("metrics", {})
     index = metrics.string("index", "vmi_weighted", choices=tuple(INDICES))
     sense = metrics.string("sense", INDICES[index].sense, choices=("max", "min"))
@@ -80,6 +82,31 @@ def parse_scenario(data: dict, *, source: str = "<scenario>",
     for c in controllers:  # build every stack once so bad task options fail now
         scn.build_stack(c)
     return scn
+
+
+def _check_reach(source: str, robot: Robot, trajectory: Trajectory) -> None:
+    """Refuse trajectory points no backbone can reach: farther from the base than the longest
+    backbone of the joint space (``sum`` of the exposed-length bounds)."""
+    reach = float(np.sum(robot.gamma_bounds[1]))
+    dist = np.linalg.norm(trajectory.points, axis=1)
+    far = np.flatnonzero(dist > reach)
+    if far.size:
+        k = int(far[0])
+        raise ScenarioError(
+            f"{source}: trajectory: point {k} {np.round(trajectory.points[k], 4).tolist()} m "
+            f"is {dist[k]:.4g} m from the base, out of reach: the longest backbone of this "
+            f"robot is {reach:.4g} m ({far.size} of {len(dist)} points are beyond it)")
+
+
+def _check_clear(source: str, shape, obstacles) -> None:
+    """Refuse a start configuration whose backbone is inside (or on) an obstacle."""
+    for i, obstacle in enumerate(obstacles):
+        dist, s, _ = clearance(shape, [obstacle])
+        if dist <= 0.0:
+            raise ScenarioError(
+                f"{source}: obstacles[{i}]: the start configuration's backbone is inside this "
+                f"obstacle (distance {dist * 1e3:.3g} mm at s = {s * 1e3:.1f} mm); move the "
+                "obstacle or the start")
 
 
 def _parse_robot(t: Table) -> Robot:

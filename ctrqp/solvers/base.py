@@ -16,7 +16,11 @@ from ctrqp.solvers.result import SolverResult
 from ctrqp.tasks import stack_kinematics
 from ctrqp.tasks.base import Task
 
-__all__ = ["Solver"]
+__all__ = ["STEP_CHECK", "Solver"]
+
+STEP_CHECK = 1e-4
+"""Default tolerance (m) of the step check of TSGP and the QP (:attr:`Solver.step_check`):
+the largest distance between the tip a step reaches and its first-order prediction."""
 
 
 class Solver:
@@ -27,6 +31,10 @@ class Solver:
     """
 
     name = "solver"
+    step_check: float | None = None
+    """Tolerance (m) of the control loop's step check for this solver
+    (:func:`ctrqp.control.control_step`), ``None``: one iteration per point, unchecked (the
+    paper's protocol)."""
 
     @classmethod
     def from_spec(cls, argument: str, **options: Any) -> Solver:

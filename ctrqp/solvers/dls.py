@@ -27,13 +27,17 @@ class DLS(Solver):
     ``joint_weight`` going to 0 in a fixed ratio the answer tends to RR with the weight
     ``damping I + joint_weight W``. Objectives are ignored (``alpha = 0``), inequalities
     reported in ``violated``. Raises :class:`NoSolutionFound` when the matrix to invert has a
-    condition number above ``max_condition`` (e.g. no damping and a redundant robot).
+    condition number above ``max_condition`` (e.g. no damping and a redundant robot). Like
+    RR, a baseline without step check unless ``step_check`` (m) is given.
     """
 
     name = "dls"
 
     def __init__(self, *, damping: float = 1e-3, joint_weight: float = 1e-3,
-                 tracking_weight: float = 1.0, max_condition: float = 1e14) -> None:
+                 tracking_weight: float = 1.0, step_check: float | None = None,
+                 max_condition: float = 1e14) -> None:
+        self.step_check = None if step_check is None else check_positive(step_check,
+                                                                         "step_check")
         self.damping = check_positive(damping, "damping", allow_zero=True)
         self.joint_weight = check_positive(joint_weight, "joint_weight", allow_zero=True)
         self.tracking_weight = check_positive(tracking_weight, "tracking_weight")

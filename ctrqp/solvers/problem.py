@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ctrqp.derivatives import Kinematics
-from ctrqp.description import joint_name
+from ctrqp.description import RobotDescription, joint_name
 from ctrqp.errors import NoSolutionFound, TaskDefinitionError
 from ctrqp.tasks.base import Equality, Inequality, Objective, Task, check_dt, check_stack
 
@@ -48,6 +48,11 @@ class TaskProblem:
     ub_names: list[str] = field(default_factory=list)
     W_cholesky: np.ndarray | None = field(default=None, repr=False)
     W_diagonal: np.ndarray | None = field(default=None, repr=False)
+    joint_rows: tuple[np.ndarray, np.ndarray, tuple[str, ...]] | None = field(
+        default=None, repr=False)
+    """The robot's joint space over the step as rows ``(G, h, names)`` (``G q-dot <= h``)."""
+    row_hessians: np.ndarray | None = field(default=None, repr=False)
+    """The derivatives of the equality rows that provide them (``Equality.dA``), stacked."""
 
     @property
     def has_inequalities(self) -> bool:
@@ -116,6 +121,7 @@ class _Assembly:
         self.partial = partial
         self.A: list[np.ndarray] = []
         self.b: list[np.ndarray] = []
+        self.dA: list[np.ndarray] = []
         self.eq_names: list[str] = []
         self.W: np.ndarray | None = None
         self.objectives: list[Objective] = []
@@ -137,6 +143,8 @@ class _Assembly:
         _finite(eq.b, f"task {name!r}: equality target b", self.partial)
         self.A.append(eq.A)
         self.b.append(eq.b)
+        if eq.dA is not None:
+            self.dA.append(eq.dA)
         self.eq_names += _qualified(eq.names, name)
 
     def weight(self, wt, name: str) -> None:
@@ -200,7 +208,8 @@ class _Assembly:
             G=np.vstack(self.G) if self.G else np.zeros((0, n)),
             h=np.concatenate(self.h) if self.h else np.zeros(0),
             ineq_names=tuple(self.ineq_names), lb=self.lb, ub=self.ub,
-            lb_names=self.lb_names, ub_names=self.ub_names)
+            lb_names=self.lb_names, ub_names=self.ub_names,
+            row_hessians=np.concatenate(self.dA) if self.dA else None)
 
 
 def _factor_weight(problem: TaskProblem) -> TaskProblem:
@@ -245,4 +254,9 @@ def build_problem(kin: Kinematics, stack: Sequence[Task], dt: float) -> TaskProb
         iq = task.inequality(kin, dt)
         if iq is not None:
             parts.inequality(iq, name)
-    return _factor_weight(parts.problem(dt))
+    problem = parts.problem(dt)
+    robot = getattr(kin, "robot", None)  # synthetic kinematics may have no robot
+    if isinstance(robot, RobotDescription) and robot.dof == problem.n:
+        G, h = robot.joint_space.step_rows(q, dt)
+        problem.joint_rows = (G, h, tuple(f"joint_space:{nm}" for nm in robot.joint_space.names))
+    return _factor_weight(problem)

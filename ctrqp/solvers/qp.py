@@ -24,10 +24,11 @@ import qpsolvers
 import scipy.sparse as sp
 
 from ctrqp.errors import NoSolutionFound, SolverNotAvailable
-from ctrqp.solvers.base import Solver
+from ctrqp.solvers.base import STEP_CHECK, Solver
 from ctrqp.solvers.problem import TaskProblem
 from ctrqp.solvers.projection import check_condition, objective_gains, projection
 from ctrqp.solvers.registry import register_solver
+from ctrqp.solvers.saturation import DEFAULT_MAX_DRIFT, drift_scale
 from ctrqp.tasks.base import check_positive
 
 __all__ = ["DEFAULT_SETTINGS", "PREFERRED_BACKENDS", "QP", "default_backend", "known_backends"]
@@ -101,12 +102,16 @@ class QP(Solver):
     ``feasibility_tol (1 + |rhs|)``, otherwise :class:`NoSolutionFound` is raised (as for an
     infeasible problem or a backend failure), carrying the ``qpsolvers.Problem``.
     Inequalities with slack below ``active_tol (1 + |h|)`` are reported in ``active``.
-    Adaptive gains are chosen by the closed-form rule, as for TSGP.
+    The objectives' gains are chosen as TSGP chooses them (:meth:`gains`): the adaptive rule,
+    then the drift bound ``max_drift`` (m; ``None``: the paper's gains, as
+    ``TSGP(limits=False)``); ``step_check`` (m) is the control loop's step check, as for TSGP.
     """
 
     def __init__(self, solver: str | None = None, *, settings: dict | None = None,
                  feasibility_tol: float = 1e-7, active_tol: float = 1e-8,
-                 max_condition: float = 1e10) -> None:
+                 max_condition: float = 1e10,
+                 max_drift: float | None = DEFAULT_MAX_DRIFT,
+                 step_check: float | None = STEP_CHECK) -> None:
         if solver is None:
             solver = default_backend()
         if not isinstance(solver, str):
@@ -126,6 +131,9 @@ class QP(Solver):
         self.feasibility_tol = check_positive(feasibility_tol, "feasibility_tol")
         self.active_tol = check_positive(active_tol, "active_tol")
         self.max_condition = check_condition(max_condition, "max_condition")
+        self.max_drift = None if max_drift is None else check_positive(max_drift, "max_drift")
+        self.step_check = None if step_check is None else check_positive(step_check,
+                                                                         "step_check")
         self.sparse = solver in _SPARSE
 
     @classmethod
@@ -150,12 +158,25 @@ class QP(Solver):
         b = problem.b.copy() if problem.A.shape[0] else None
         return qpsolvers.Problem(P, -g, G, h, A, b, problem.lb, problem.ub)
 
+    def gains(self, problem: TaskProblem) -> dict[str, float]:
+        """The objectives' gains: the adaptive rule where asked, then the drift bound of
+        :func:`~ctrqp.solvers.saturation.drift_scale` on the unconstrained (TSGP) motion, as
+        :class:`~ctrqp.solvers.TSGP` applies it, so that the two agree when no inequality is
+        active."""
+        if not problem.objectives:
+            return {}
+        if self.max_drift is None and all(ob.adaptive is None for ob in problem.objectives):
+            return objective_gains(problem, None)[0]
+        proj = projection(problem, self.max_condition, what=self.name, robust=True)
+        alphas, nulls = objective_gains(problem, proj)
+        if self.max_drift is None:
+            return alphas
+        motion = sum((alphas[k] * v for k, v in nulls.items()), start=0.0 * proj.primary)
+        drift = drift_scale(problem, proj.primary, motion, self.max_drift)
+        return {k: drift * a for k, a in alphas.items()}
+
     def _solve(self, problem):
-        if any(ob.adaptive is not None for ob in problem.objectives):
-            proj = projection(problem, self.max_condition, what=self.name, robust=True)
-            alphas, _ = objective_gains(problem, proj)
-        else:
-            alphas, _ = objective_gains(problem, None)
+        alphas = self.gains(problem)
         qp = self.qp_problem(problem, alphas)
         t0 = time.perf_counter()
         try:

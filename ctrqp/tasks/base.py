@@ -92,17 +92,26 @@ def _rows(kind: str, mname: str, matrix, vname: str, vector, names):
 
 @dataclass(frozen=True)
 class Equality:
-    """Rows ``A q-dot = b`` of a task; ``names`` labels each row (for reports)."""
+    """Rows ``A q-dot = b`` of a task; ``names`` labels each row (for reports).
+
+    ``dA`` (optional, m x 2n x 2n) holds the rows' derivatives ``dA[r, :, k] = d A_r / d q_k``
+    (e.g. ``dJp`` for tip rows), which bound the second-order drift of null-space motion
+    (:func:`ctrqp.solvers.saturation.drift_scale`).
+    """
 
     A: np.ndarray
     b: np.ndarray
     names: tuple[str, ...] = ()
+    dA: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         A, b, names = _rows("Equality", "A", self.A, "b", self.b, self.names)
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "b", b)
         object.__setattr__(self, "names", names)
+        if self.dA is not None:
+            dA = _float_array(self.dA, "Equality.dA", (A.shape[0], A.shape[1], A.shape[1]))
+            object.__setattr__(self, "dA", dA)
 
 
 @dataclass(frozen=True)

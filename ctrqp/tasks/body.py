@@ -37,12 +37,17 @@ class BodyVelocity(Task):
     def equality(self, kin, dt) -> Equality:
         point = self.body_point(kin, self.s)
         rows, b, labels = [], [], []
+        second: list[np.ndarray | None] = []
         if self.velocity is not None:
             rows.append(point.Jp)
             b.append(self.velocity)
             labels += ["x", "y", "z"]
+            second.append(point.dJp)
         if self.angular is not None:
             rows.append(point.J[3:])
             b.append(self.angular)
             labels += ["wx", "wy", "wz"]
-        return Equality(np.vstack(rows), np.concatenate(b), self.row_names(*labels))
+            second.append(None if point.dJ is None else point.dJ[3:])
+        present = [h for h in second if h is not None]
+        dA = np.concatenate(present) if len(present) == len(second) else None
+        return Equality(np.vstack(rows), np.concatenate(b), self.row_names(*labels), dA=dA)

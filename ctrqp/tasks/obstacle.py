@@ -109,11 +109,13 @@ class ObstacleAvoidance(Task):
         eq, _ = self._used(kin.shape)
         if eq is None:
             return None
-        Jv = self.body_point(kin, eq.s).Jp
-        if np.linalg.norm(eq.rho) > 0.0:
-            return Equality(np.vstack([eq.rho @ Jv, eq.k @ Jv]), np.array([self.speed, 0.0]),
-                            self.row_names("rho", "k"))
-        return Equality((eq.k @ Jv)[None, :], np.zeros(1), self.row_names("k"))
+        point = self.body_point(kin, eq.s)
+        dirs = np.vstack([eq.rho, eq.k]) if np.linalg.norm(eq.rho) > 0.0 else eq.k[None, :]
+        dA = None if point.dJp is None else np.einsum("ri,ijk->rjk", dirs, point.dJp)
+        if len(dirs) == 2:
+            return Equality(dirs @ point.Jp, np.array([self.speed, 0.0]),
+                            self.row_names("rho", "k"), dA=dA)
+        return Equality(dirs @ point.Jp, np.zeros(1), self.row_names("k"), dA=dA)
 
     def inequality(self, kin, dt) -> Inequality | None:
         _, ineq = self._used(kin.shape)

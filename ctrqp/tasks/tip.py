@@ -75,7 +75,8 @@ class TipPosition(Task):
         err = self.error(kin)
         b = self.gain * err[:3] / dt
         if self.orientation is None:
-            return Equality(kin.Jp, b, self.row_names("x", "y", "z"))
+            return Equality(kin.Jp, b, self.row_names("x", "y", "z"), dA=kin.dJp)
         A = np.vstack([kin.Jp, kin.J[3:]])
         b = np.concatenate([b, self.orientation_gain * err[3:] / dt])
-        return Equality(A, b, self.row_names("x", "y", "z", "wx", "wy", "wz"))
+        dA = None if kin.dJ is None else np.concatenate([kin.dJp, kin.dJ[3:]])
+        return Equality(A, b, self.row_names("x", "y", "z", "wx", "wy", "wz"), dA=dA)
