@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ctrqp.errors import ConfigurationError, CtrqpError, ScenarioError, SolverNotAvailable
+from ctrqp.results import to_jsonable
 from ctrqp.robot import PRESETS
 
 __all__ = ["main", "metrics_table"]
@@ -164,8 +165,6 @@ def _write_outputs(args, scn, results: dict, *, compare: bool) -> None:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
         if compare:
-            from ctrqp.results import to_jsonable
-
             data = {name: r.metrics() for name, r in results.items()}
             path.write_text(json.dumps(to_jsonable(data), indent=1))
         else:
@@ -232,6 +231,20 @@ def _step_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def _bench_scenarios(args, kwargs: dict) -> int:
+    from ctrqp.bench.scenarios import bench_scenarios, table
+
+    if args.workers is not None:
+        kwargs["workers"] = args.workers
+    data = bench_scenarios(tier=args.tier, quiet=args.quiet, **kwargs)
+    _print(args.quiet, table(data))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(to_jsonable(data), indent=1))
+        _print(args.quiet, f"wrote {args.json}")
+    return 0
+
+
 def _cmd_bench(args) -> int:
     kwargs = {}
     if args.samples is not None:
@@ -241,7 +254,9 @@ def _cmd_bench(args) -> int:
     if args.subset is not None and args.what != "hessian":
         raise SystemExit("ctrqp bench: --subset applies to 'hessian' only")
     if args.workers is not None and args.what == "step":
-        raise SystemExit("ctrqp bench: --workers applies to 'fk' and 'hessian' only")
+        raise SystemExit("ctrqp bench: --workers applies to 'fk', 'hessian' and 'scenarios'")
+    if args.what == "scenarios":
+        return _bench_scenarios(args, kwargs)
     if args.what in ("fk", "hessian"):
         from ctrqp import bench
 
@@ -343,7 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.set_defaults(func=_cmd_compare)
 
     bench = sub.add_parser("bench", help="benchmarks (timings, not tests)")
-    bench.add_argument("what", choices=("fk", "hessian", "step"))
+    bench.add_argument("what", choices=("fk", "hessian", "step", "scenarios"))
     bench.add_argument("--samples", type=_positive_int, default=None)
     bench.add_argument("--seed", type=int, default=None)
     bench.add_argument("--json", metavar="PATH", default=None)
@@ -352,6 +367,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--subset", type=_non_negative_int, default=None,
                        help="hessian: configurations that also run every Table 3 column "
                             "(0: none)")
+    bench.add_argument("--tier", choices=("mild", "broad"), default="mild",
+                       help="scenarios: how far the cases stray from the shipped files")
     bench.add_argument("--quiet", action="store_true")
     bench.set_defaults(func=_cmd_bench)
     return p

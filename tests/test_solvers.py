@@ -281,7 +281,7 @@ def kkt_on_active_set(result):
             rows.append(np.eye(p.n)[k:k + 1])
             rhs.append(p.lb[k:k + 1])
     A, b = np.vstack(rows), np.concatenate(rhs)
-    g = sum((o.gain * o.gradient for o in p.objectives), np.zeros(p.n))
+    g = sum((result.alphas[o.name] * o.gradient for o in p.objectives), np.zeros(p.n))
     K = np.block([[p.W, A.T], [A, np.zeros((A.shape[0], A.shape[0]))]])
     sol = np.linalg.lstsq(K, np.concatenate([g, b]), rcond=None)[0]
     return sol[:p.n]

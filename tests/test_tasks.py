@@ -183,39 +183,54 @@ def _step_feasible(robot, q, qdot, dt, margin, ordering=False):
     lo, hi = robot.gamma_limits
     upper = hi - margin
     if ordering:
-        upper[:-1] = np.minimum(upper[:-1], robot.lengths[:-1] - robot.lengths[1:])
+        span = robot.lengths - np.r_[robot.lengths[1:], 0.0]
+        upper = np.minimum(upper, span - margin)
+        return np.all(gamma <= upper + 1e-12) and np.all(gamma >= lo + margin - 1e-12)
     return (np.all(gamma <= upper + 1e-12) and np.all(gamma >= lo + margin - 1e-12)
-            and np.all(q1[1::2] <= 1e-12))
+            and np.all(q1[1::2] <= -margin + 1e-12))
 
 
 @pytest.mark.parametrize("ordering", [False, True])
 def test_hard_limits_are_exactly_the_step_constraints(robot, ordering):
-    """G qdot <= h holds iff the step keeps every gamma (and beta <= 0) inside its limits."""
+    """From a configuration farther than ``margin`` from every limit, G qdot <= h holds iff
+    the step keeps every gamma (and beta, or the base order) ``margin`` inside its limits."""
     rng = np.random.default_rng(1)
     margin, dt = 2e-3, 0.5
     task = JointLimits(robot, margin=margin, ordering=ordering)
     counts = {True: 0, False: 0}
     for _ in range(40):
         q = robot.random_q(rng, gamma_range=(0.02, 0.19))
+        if np.min(task.space.slack(q)) <= margin:
+            continue
         ineq = task.inequality(SimpleNamespace(q=q), dt)
         for _ in range(25):
             qdot = rng.normal(scale=0.1, size=robot.dof)
             lhs = np.all(ineq.G @ qdot <= ineq.h + 1e-12)
-            rhs = _step_feasible(robot, q, qdot, dt, margin, ordering)
-            if np.all(ineq.h >= 0.0):  # q itself inside the (margin-reduced) limits
-                assert lhs == rhs
-                counts[bool(lhs)] += 1
+            assert lhs == _step_feasible(robot, q, qdot, dt, margin, ordering)
+            counts[bool(lhs)] += 1
     assert min(counts.values()) > 50  # feasible and infeasible steps both occur
+
+
+def test_hard_limits_never_ask_to_move_back(robot):
+    """Inside the margin the rows allow standing still (q-dot = 0), no more."""
+    q = robot.q_from(alpha=[0, 0, 0], gamma=[0.01005, 0.05, 0.05])  # 50 um from gamma_1 min
+    ineq = JointLimits(robot, margin=1e-4).inequality(SimpleNamespace(q=q), 0.5)
+    assert np.all(ineq.h >= 0.0)
+    i = ineq.names.index("joint_limits:gamma_1_min")
+    assert ineq.h[i] == 0.0
 
 
 def test_hard_limit_names_and_gain(robot):
     q = robot.q_from(alpha=[0, 0, 0], gamma=[0.05, 0.05, 0.05])
-    ineq = JointLimits(robot, gain=0.5, margin=0.0).inequality(SimpleNamespace(q=q), 0.5)
+    free = JointLimits(robot, gain=0.5, margin=0.0, ordering=False)
+    ineq = free.inequality(SimpleNamespace(q=q), 0.5)
     assert "joint_limits:gamma_1_max" in ineq.names and "joint_limits:beta_3_max" in ineq.names
     i = ineq.names.index("joint_limits:gamma_2_min")
     assert ineq.h[i] == pytest.approx(0.5 * (0.05 - 0.010) / 0.5)
-    ordered = JointLimits(robot, ordering=True).inequality(SimpleNamespace(q=q), 0.5)
-    assert "joint_limits:beta_2_order" in ordered.names  # 0.15 m < gamma_max 0.2 m
+    ordered = JointLimits(robot, gain=0.5, margin=0.0).inequality(SimpleNamespace(q=q), 0.5)
+    i = ordered.names.index("joint_limits:gamma_2_max")  # the base order: 0.15 m < 0.2 m
+    assert ordered.h[i] == pytest.approx(0.5 * (0.15 - 0.05) / 0.5)
+    assert not any("beta" in nm for nm in ordered.names)  # implied by the order
 
 
 @pytest.mark.parametrize("kwargs", [{"margin": -1e-3}, {"margin": 0.1}, {"gain": 0.0},

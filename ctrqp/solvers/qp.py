@@ -54,8 +54,8 @@ def _osqp_settings() -> dict:
 DEFAULT_SETTINGS: dict[str, dict] = {
     "osqp": _osqp_settings(),
     "proxqp": {"eps_abs": 1e-10, "eps_rel": 0.0, "max_iter": 10_000},
-    "clarabel": {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11,
-                 "tol_ktratio": 1e-9, "max_iter": 500},
+    "clarabel": {"tol_gap_abs": 1e-13, "tol_gap_rel": 1e-13, "tol_feas": 1e-13,
+                 "tol_ktratio": 1e-11, "max_iter": 500},
     "daqp": {},
     "quadprog": {},
     "piqp": {"eps_abs": 1e-10, "eps_rel": 0.0},

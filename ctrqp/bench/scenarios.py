@@ -1,0 +1,292 @@
+"""Randomized scenario benchmark (``ctrqp bench scenarios``): the shipped task files on cases
+nobody tuned.
+
+Each case is a perturbed copy of a shipped scenario (``tasks/square.toml``,
+``obstacle.toml``, ``load.toml``), run with every controller the file lists, from the same
+start. Tiers:
+
+``mild``
+    start rotations +-15 deg and exposed lengths +-5 mm around the file's; the path (and an
+    obstacle with it) rotated about the start tip by up to 30 deg about a random axis and
+    scaled by 0.8 .. 1.2; the obstacle shifted by up to 2 mm and resized by 0.8 .. 1.2; the
+    load turned by up to 30 deg and scaled by 0.5 .. 1.5;
+``broad``
+    random starts in the joint space (exposed lengths 20 .. 150 mm, any rotations), the path
+    in a uniformly random orientation scaled by 0.5 .. 1.5, the obstacle turned with it and
+    shifted by up to 5 mm, the load in a random direction with 0 .. 0.25 N.
+
+A drawn case is kept only if it is valid: the start has an equilibrium and lies in the joint
+space, every target is within reach, the start backbone is clear of the obstacles (drawing
+again otherwise; the number of draws is reported). A case is *feasible* when some controller
+completes it with a max position error within :data:`FEASIBLE_ERROR`. The paper's metric per
+scenario (:data:`PAPER_METRIC`) decides who *wins* a case. Cases are drawn from
+``numpy.random.default_rng((seed, scenario, case))``, so the benchmark is deterministic for a
+seed, whatever the number of worker processes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import multiprocessing
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+from tqdm import tqdm
+
+from ctrqp.errors import CtrqpError
+from ctrqp.scenario import Scenario, load_scenario
+from ctrqp.scene import Cuboid, PointCloud, Trajectory, clearance
+
+__all__ = ["FEASIBLE_ERROR", "PAPER_METRIC", "SCENARIOS", "TIERS", "bench_scenarios",
+           "perturbed", "summarise"]
+
+TASKS = Path(__file__).resolve().parents[2] / "tasks"
+SCENARIOS = ("square", "obstacle", "load")
+TIERS = ("mild", "broad")
+FEASIBLE_ERROR = 5e-3
+"""A case is feasible when some controller tracks it within this max error (m)."""
+
+PAPER_METRIC = {"square": ("mean_index", "max"), "obstacle": ("min_distance", "max"),
+                "load": ("final_error", "min")}
+"""The metric of the paper's claim per scenario: a higher mean weighted tip VMI (scenario 1),
+a larger clearance to the obstacle (scenario 2), a lower final error under load (3)."""
+
+
+def _rotation(rng: np.random.Generator, max_angle: float | None) -> np.ndarray:
+    if max_angle is None:
+        return Rotation.random(random_state=rng.integers(2**31)).as_matrix()
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    return Rotation.from_rotvec(axis * rng.uniform(0.0, max_angle)).as_matrix()
+
+
+def _start(scn: Scenario, rng: np.random.Generator, tier: str) -> np.ndarray:
+    robot = scn.robot
+    if tier == "broad":
+        return robot.random_q(rng, gamma_range=(0.02, 0.15))
+    alpha = scn.q0[0::2] + np.deg2rad(rng.uniform(-15.0, 15.0, robot.n))
+    gamma = robot.exposed_lengths(scn.q0) + rng.uniform(-5e-3, 5e-3, robot.n)
+    lo, hi = robot.gamma_bounds
+    return robot.q_from(alpha, np.clip(gamma, lo + 1e-3, hi - 1e-3), strict=True)
+
+
+def _obstacle(o, tip_old, tip_new, R, shift, size):
+    if isinstance(o, Cuboid):
+        return Cuboid(tip_new + R @ (o.center - tip_old) + shift, o.size * size, o.spacing)
+    return PointCloud(tip_new + (o.points - tip_old) @ R.T + shift)
+
+
+def perturbed(scn: Scenario, rng: np.random.Generator, tier: str) -> Scenario | None:
+    """A perturbed copy of ``scn`` (see the module notes), or ``None`` if the draw is not a
+    valid case."""
+    mild = tier == "mild"
+    try:
+        q0 = _start(scn, rng, tier)
+        shape = scn.robot.solve(q0, scn.wrench)
+    except CtrqpError:
+        return None
+    tip0 = shape.tip_position
+    R = _rotation(rng, np.deg2rad(30.0) if mild else None)
+    size = rng.uniform(0.8, 1.2) if mild else rng.uniform(0.5, 1.5)
+    points = tip0 + size * (scn.trajectory.points - scn.tip0) @ R.T
+    trajectory = Trajectory(points, scn.trajectory.corners, scn.trajectory.name)
+    reach = float(np.sum(scn.robot.gamma_bounds[1]))
+    if np.any(np.linalg.norm(points, axis=1) > reach):
+        return None
+    shift_max = 2e-3 if mild else 5e-3
+    obstacles = []
+    for o in scn.obstacles:
+        shift = rng.normal(size=3)
+        shift *= shift_max * rng.uniform() ** (1 / 3) / np.linalg.norm(shift)
+        obstacles.append(_obstacle(o, scn.tip0, tip0, R, shift,
+                                   rng.uniform(0.8, 1.2) if mild else 1.0))
+    if obstacles and clearance(shape, obstacles)[0] <= 0.0:
+        return None
+    wrench = scn.wrench.copy()
+    if np.any(wrench[:3]):
+        turn = _rotation(rng, np.deg2rad(30.0) if mild else None)
+        magnitude = (np.linalg.norm(wrench[:3]) * rng.uniform(0.5, 1.5) if mild
+                     else rng.uniform(0.0, 0.25))
+        wrench[:3] = magnitude * turn @ wrench[:3] / np.linalg.norm(wrench[:3])
+        try:
+            tip0 = scn.robot.solve(q0, wrench).tip_position
+        except CtrqpError:
+            return None
+    return dataclasses.replace(scn, q0=q0, trajectory=trajectory, obstacles=tuple(obstacles),
+                               wrench=wrench, tip0=tip0)
+
+
+def _draw(name: str, tier: str, seed: int, case: int) -> tuple[Scenario, int]:
+    base = load_scenario(TASKS / f"{name}.toml")
+    rng = np.random.default_rng((seed, SCENARIOS.index(name), TIERS.index(tier), case))
+    for draws in range(1, 1001):
+        scn = perturbed(base, rng, tier)
+        if scn is not None:
+            return scn, draws
+    raise CtrqpError(f"no valid {tier} case of {name} in 1000 draws")
+
+
+def _case(args) -> dict:
+    """Run one case with every controller of its file; a JSON-ready record."""
+    name, tier, seed, case = args
+    scn, draws = _draw(name, tier, seed, case)
+    record: dict = {"scenario": name, "tier": tier, "seed": seed, "case": case,
+                    "draws": draws, "q0": scn.q0.tolist(), "controllers": {}}
+    for c in scn.controllers:
+        t0 = time.perf_counter()
+        res = scn.run(c, raise_on_failure=False)
+        m = res.metrics()
+        record["controllers"][c.name] = {
+            "completed": res.completed, "error": res.error,
+            "joint_space_stop": bool(res.error and "joint space" in res.error),
+            "guard_events": m["guard_events"], "max_error": m["max_position_error"],
+            "final_error": m["final_position_error"], "mean_index": m["mean_index"],
+            "min_index": m["min_index"], "min_distance": m["min_obstacle_distance"],
+            "seconds": time.perf_counter() - t0}
+    return record
+
+
+def _finite(x) -> bool:
+    return x is not None and math.isfinite(x)
+
+
+def _feasible(record: dict) -> bool:
+    return any(r["completed"] and _finite(r["max_error"]) and r["max_error"] <= FEASIBLE_ERROR
+               for r in record["controllers"].values())
+
+
+def _winner(record: dict) -> str | None:
+    key, sense = PAPER_METRIC[record["scenario"]]
+    vals = {c: r[key] for c, r in record["controllers"].items()
+            if r["completed"] and _finite(r[key])}
+    if not vals:
+        return None
+    return (max if sense == "max" else min)(vals, key=vals.get)
+
+
+def _better_index(record: dict, a: str, b: str) -> bool:
+    sense = "min" if record["scenario"] == "load" else "max"
+    x, y = (record["controllers"][c]["mean_index"] for c in (a, b))
+    if not (_finite(x) and _finite(y)):
+        return False
+    return x >= y if sense == "max" else x <= y
+
+
+def _median(values) -> float | None:
+    vals = [v for v in values if _finite(v)]
+    return float(np.median(vals)) if vals else None
+
+
+def summarise(records: list[dict]) -> dict:
+    """Per scenario and controller: the counts and statistics of the module notes, and the
+    goal fractions of TSGP against RR (on feasible cases)."""
+    out: dict = {}
+    for name in SCENARIOS:
+        recs = [r for r in records if r["scenario"] == name]
+        if not recs:
+            continue
+        feasible = [r for r in recs if _feasible(r)]
+        rows = {}
+        for c in recs[0]["controllers"]:
+            runs = [r["controllers"][c] for r in recs]
+            rows[c] = {
+                "completed": sum(r["completed"] for r in runs),
+                "joint_space_stops": sum(r["joint_space_stop"] for r in runs),
+                "runs_with_guard_events": sum(bool(r["guard_events"]) for r in runs),
+                "guard_events": sum(r["guard_events"] or 0 for r in runs),
+                "max_error_median": _median(r["max_error"] for r in runs),
+                "max_error_p95": (float(np.percentile([r["max_error"] for r in runs
+                                                       if _finite(r["max_error"])], 95))
+                                  if any(_finite(r["max_error"]) for r in runs) else None),
+                "final_error_median": _median(r["final_error"] for r in runs),
+                "mean_index_median": _median(r["mean_index"] for r in runs),
+                "min_index_median": _median(r["min_index"] for r in runs),
+                "min_distance_median": _median(r["min_distance"] for r in runs),
+                "positive_clearance": sum(_finite(r["min_distance"]) and r["min_distance"] > 0
+                                          for r in runs),
+                "wins": sum(_winner(r) == c for r in feasible),
+            }
+        out[name] = {"cases": len(recs), "feasible": len(feasible),
+                     "controllers": rows, "goals": _goals(name, feasible)}
+    return out
+
+
+def _goals(name: str, feasible: list[dict]) -> dict:
+    """TSGP against RR on the feasible cases (fractions; ``None`` without such cases)."""
+    if not feasible or "tsgp" not in feasible[0]["controllers"] \
+            or "rr" not in feasible[0]["controllers"]:
+        return {}
+    n = len(feasible)
+    t = [r["controllers"]["tsgp"] for r in feasible]
+    rr = [r["controllers"]["rr"] for r in feasible]
+
+    def within(a, b):
+        return a["completed"] and _finite(a["max_error"]) and (
+            not (b["completed"] and _finite(b["max_error"]))
+            or a["max_error"] <= b["max_error"] + 1e-4)
+
+    goals = {
+        "tsgp_completed": sum(x["completed"] for x in t) / n,
+        "tsgp_error_within_rr_plus_0.1mm": sum(within(a, b) for a, b in zip(t, rr,
+                                                                              strict=True)) / n,
+        "tsgp_error_below_1mm": sum(x["completed"] and _finite(x["max_error"])
+                                    and x["max_error"] < 1e-3 for x in t) / n,
+        "tsgp_index_at_least_rr": sum(_better_index(r, "tsgp", "rr") for r in feasible) / n,
+    }
+    if name == "obstacle":
+        goals["tsgp_positive_clearance"] = sum(
+            _finite(x["min_distance"]) and x["min_distance"] > 0 for x in t) / n
+    return goals
+
+
+def _pool_map(fn, cases: list, workers: int, quiet: bool, desc: str) -> list:
+    if workers <= 1:
+        return [fn(c) for c in tqdm(cases, desc=desc, disable=quiet)]
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(workers) as pool:
+        return list(tqdm(pool.imap(fn, cases), total=len(cases), desc=desc, disable=quiet))
+
+
+def bench_scenarios(samples: int = 40, seed: int = 0, tier: str = "mild",
+                    workers: int = 2, quiet: bool = False,
+                    scenarios: tuple[str, ...] = SCENARIOS) -> dict:
+    """Run ``samples`` cases of each scenario at ``tier`` on ``workers`` processes (at most 2
+    by default); returns ``{"samples", "seed", "tier", "records", "summary", "wall_s"}``."""
+    if tier not in TIERS:
+        raise ValueError(f"tier must be one of {TIERS}, got {tier!r}")
+    cases = [(name, tier, seed, k) for name in scenarios for k in range(samples)]
+    t0 = time.perf_counter()
+    records = _pool_map(_case, cases, workers, quiet, f"bench scenarios ({tier})")
+    return {"samples": samples, "seed": seed, "tier": tier, "records": records,
+            "summary": summarise(records), "wall_s": time.perf_counter() - t0}
+
+
+def _mm(x) -> str:
+    return "-" if not _finite(x) else f"{x * 1e3:.3f}"
+
+
+def table(result: dict) -> str:
+    """The per-scenario tables of :func:`bench_scenarios`'s result, with TSGP's goals."""
+    lines = [f"ctrqp bench scenarios: tier {result['tier']}, {result['samples']} cases per "
+             f"scenario, seed {result['seed']}, wall {result['wall_s']:.0f} s"]
+    head = (f"{'controller':<11}{'done':>6}{'js stop':>8}{'guarded':>8}{'max err':>9}"
+            f"{'p95':>9}{'final':>8}{'mean idx':>10}{'min idx':>10}{'clear>0':>8}{'wins':>6}")
+    for name, s in result["summary"].items():
+        lines += ["", f"{name}: {s['cases']} cases, {s['feasible']} feasible (some controller "
+                      f"within {FEASIBLE_ERROR * 1e3:.0f} mm); errors in mm, medians", head,
+                  "-" * len(head)]
+        for c, r in s["controllers"].items():
+            idx = "-" if r["mean_index_median"] is None else f"{r['mean_index_median']:.4g}"
+            mn = "-" if r["min_index_median"] is None else f"{r['min_index_median']:.4g}"
+            lines.append(
+                f"{c:<11}{r['completed']:>6}{r['joint_space_stops']:>8}"
+                f"{r['runs_with_guard_events']:>8}{_mm(r['max_error_median']):>9}"
+                f"{_mm(r['max_error_p95']):>9}{_mm(r['final_error_median']):>8}{idx:>10}"
+                f"{mn:>10}{r['positive_clearance']:>8}{r['wins']:>6}")
+        if s["goals"]:
+            lines.append("TSGP on feasible cases: " + ", ".join(
+                f"{k.removeprefix('tsgp_')} {100 * v:.0f} %" for k, v in s["goals"].items()))
+    return "\n".join(lines)
