@@ -164,7 +164,8 @@ def _winner(record: dict) -> str | None:
             if r["completed"] and _finite(r[key])}
     if not vals:
         return None
-    return (max if sense == "max" else min)(vals, key=vals.get)
+    best = max(vals.values()) if sense == "max" else min(vals.values())
+    return next(c for c, v in vals.items() if v == best)
 
 
 def _better_index(record: dict, a: str, b: str) -> bool:
