@@ -27,49 +27,13 @@ from pathlib import Path
 import numpy as np
 
 from ctrqp.errors import ConfigurationError, CtrqpError, ScenarioError, SolverNotAvailable
-from ctrqp.results import to_jsonable
+from ctrqp.results import metrics_table, to_jsonable
 from ctrqp.robot import PRESETS
 
-__all__ = ["main", "metrics_table"]
+__all__ = ["build_parser", "main"]
 
 
 # =============================================================================== formatting
-def _fmt(x, scale: float = 1.0, digits: int = 3) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "-"
-    return f"{x * scale:.{digits}f}"
-
-
-def _g(x) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "-"
-    return f"{x:.4g}"
-
-
-def metrics_table(metrics: dict[str, dict]) -> str:
-    """The comparison table of ``{controller: metrics}`` (see :meth:`SimulationResult.metrics`)."""
-    cols = [("controller", 12), ("steps", 9), ("done", 5), ("mean err", 9), ("max err", 9),
-            ("final err", 9), ("min index", 10), ("mean index", 10), ("min dist", 9),
-            ("peak |ω|", 9), ("peak |v|", 9), ("guard", 6), ("step ms", 8)]
-    units = ["", "", "", "mm", "mm", "mm", "", "", "mm", "rad/s", "mm/s", "steps", ""]
-    head = " ".join(f"{c:<{w}}" if i == 0 else f"{c:>{w}}" for i, (c, w) in enumerate(cols))
-    unit = " ".join(f"{u:<{w}}" if i == 0 else f"{u:>{w}}"
-                    for i, (u, (_, w)) in enumerate(zip(units, cols, strict=True)))
-    lines = [head, unit, "-" * len(head)]
-    for name, m in metrics.items():
-        step_ms = (1e3 * m["wall_time"] / m["steps"]) if m.get("steps") else None
-        row = [name, f"{m['steps']}/{m['steps_planned']}", "yes" if m["completed"] else "NO",
-               _fmt(m["mean_position_error"], 1e3), _fmt(m["max_position_error"], 1e3),
-               _fmt(m["final_position_error"], 1e3), _g(m["min_index"]), _g(m["mean_index"]),
-               _fmt(m["min_obstacle_distance"], 1e3, 2), _fmt(m["peak_rotation_speed"]),
-               _fmt(m["peak_translation_speed"], 1e3),
-               "-" if m.get("guard_events") is None else str(m["guard_events"]),
-               _fmt(step_ms, 1.0, 1)]
-        lines.append(" ".join(f"{v:<{w}}" if i == 0 else f"{v:>{w}}"
-                              for i, (v, (_, w)) in enumerate(zip(row, cols, strict=True))))
-    return "\n".join(lines)
-
-
 def _print(quiet: bool, *args, **kwargs) -> None:
     if not quiet:
         print(*args, **kwargs)
@@ -218,25 +182,24 @@ def _cmd_compare(args) -> int:
     return 1 if failed else 0
 
 
-def _step_table(data: dict) -> str:
-    hdr = (f"{'solver':<16}{'step ms':>10}{'p10':>8}{'p90':>8}{'kinem. ms':>11}"
-           f"{'solve ms':>10}{'backend ms':>12}{'fail':>6}")
-    lines = [hdr, "-" * len(hdr)]
-    for name, rec in data["solvers"].items():
-        def med(key, rec=rec):
-            return _fmt(rec[key]["median_ms"], 1.0, 3)
-        lines.append(f"{name:<16}{med('step'):>10}{_fmt(rec['step']['p10_ms']):>8}"
-                     f"{_fmt(rec['step']['p90_ms']):>8}{med('kinematics'):>11}"
-                     f"{med('solve'):>10}{med('backend'):>12}{rec['failures']:>6}")
-    return "\n".join(lines)
-
-
 def _bench_scenarios(args, kwargs: dict) -> int:
     from ctrqp.bench.scenarios import bench_scenarios, table
 
     if args.workers is not None:
         kwargs["workers"] = args.workers
     data = bench_scenarios(tier=args.tier, quiet=args.quiet, **kwargs)
+    _print(args.quiet, table(data))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(to_jsonable(data), indent=1))
+        _print(args.quiet, f"wrote {args.json}")
+    return 0
+
+
+def _bench_endurance(args) -> int:
+    from ctrqp.bench.endurance import bench_endurance, table
+
+    data = bench_endurance(loops=args.loops, quiet=args.quiet)
     _print(args.quiet, table(data))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -257,6 +220,8 @@ def _cmd_bench(args) -> int:
         raise SystemExit("ctrqp bench: --workers applies to 'fk', 'hessian' and 'scenarios'")
     if args.what == "scenarios":
         return _bench_scenarios(args, kwargs)
+    if args.what == "endurance":
+        return _bench_endurance(args)
     if args.what in ("fk", "hessian"):
         from ctrqp import bench
 
@@ -267,7 +232,7 @@ def _cmd_bench(args) -> int:
         fn = bench.fk if args.what == "fk" else bench.hessian
         fn(json_path=args.json, quiet=args.quiet, **kwargs)
         return 0
-    from ctrqp.bench import bench_step
+    from ctrqp.bench.step import bench_step, step_table
 
     bar = None
     progress = None
@@ -288,7 +253,7 @@ def _cmd_bench(args) -> int:
             bar.close()
     _print(args.quiet, f"one control step (scenario-1 stack), {data['samples']} samples, seed "
                        f"{data['seed']}, median / p10 / p90 over samples:")
-    _print(args.quiet, _step_table(data))
+    _print(args.quiet, step_table(data))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(data, indent=1))
@@ -358,7 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.set_defaults(func=_cmd_compare)
 
     bench = sub.add_parser("bench", help="benchmarks (timings, not tests)")
-    bench.add_argument("what", choices=("fk", "hessian", "step", "scenarios"))
+    bench.add_argument("what", choices=("fk", "hessian", "step", "scenarios", "endurance"))
     bench.add_argument("--samples", type=_positive_int, default=None)
     bench.add_argument("--seed", type=int, default=None)
     bench.add_argument("--json", metavar="PATH", default=None)
@@ -369,6 +334,8 @@ def build_parser() -> argparse.ArgumentParser:
                             "(0: none)")
     bench.add_argument("--tier", choices=("mild", "broad"), default="mild",
                        help="scenarios: how far the cases stray from the shipped files")
+    bench.add_argument("--loops", type=_positive_int, default=100,
+                       help="endurance: how many times the square is repeated")
     bench.add_argument("--quiet", action="store_true")
     bench.set_defaults(func=_cmd_bench)
     return p

@@ -41,7 +41,13 @@ import numpy as np
 
 from ctrqp.configuration import Configuration
 from ctrqp.description import JOINT_MARGIN, RobotDescription
-from ctrqp.errors import ConfigurationError, ConvergenceError, CtrqpError, SimulationError
+from ctrqp.errors import (
+    ConfigurationError,
+    ConvergenceError,
+    CtrqpError,
+    NoSolutionFound,
+    SimulationError,
+)
 from ctrqp.indices import INDICES
 from ctrqp.recorder import Recorder, unit_direction
 from ctrqp.results import SimulationResult
@@ -49,7 +55,7 @@ from ctrqp.scene.obstacles import Obstacle
 from ctrqp.scene.trajectory import Trajectory
 from ctrqp.solvers import Solver, make_solver
 from ctrqp.solvers.result import SolverResult
-from ctrqp.tasks import Task, check_stack
+from ctrqp.tasks import Equality, Task, check_stack
 
 __all__ = ["GUARD_MARGIN", "MAX_SPLITS", "Step", "control_step", "guard", "retarget",
            "simulate"]
@@ -74,8 +80,12 @@ def guard(cfg: Configuration, qdot: np.ndarray, dt: float,
     return np.asarray(qdot) * tau, tau
 
 
-MAX_SPLITS = 3
-"""How many times the step check may halve a step (down to ``dt / 2^3``)."""
+MAX_SPLITS = 5
+"""How many times the step checks may split one iteration."""
+
+KINK_OVERSHOOT = 1e-6
+"""How far past a kink (m, along its normal) a step split there ends, so that the re-plan
+uses the one-sided Jacobians of the far side."""
 
 
 @dataclass(frozen=True)
@@ -91,32 +101,88 @@ class Step:
     splits: int = 0
 
 
+class OnKink(Task):
+    """An equality row that puts the step on the kink ``k`` of the robot's forward map and
+    slides along it (``K_k q-dot = -(K_k q + e_k) / dt``, see
+    :class:`ctrqp.description.Kinks`): used by the loop where the plans from both sides of a
+    kink point across it."""
+
+    def __init__(self, robot: RobotDescription, k: int) -> None:
+        super().__init__(name=f"kink:{robot.kinks.names[k]}")
+        self.row = robot.kinks.K[k]
+        self.offset = float(robot.kinks.e[k])
+
+    def equality(self, kin, dt) -> Equality:
+        return Equality(self.row[None, :], np.array([-(self.row @ kin.q + self.offset) / dt]),
+                        ("row",))
+
+
+def _step(cfg: Configuration, stack: Sequence[Task], solver: Solver,
+          dt: float) -> tuple[SolverResult, np.ndarray, float]:
+    out = solver.solve(cfg, stack, dt)
+    qdot, tau = guard(cfg, out.qdot, dt)
+    return out, qdot, tau
+
+
 def control_step(cfg: Configuration, stack: Sequence[Task], solver: Solver, dt: float, *,
-                 splits: int = MAX_SPLITS) -> Step:
+                 splits: int = MAX_SPLITS) -> Step:  # long: the checks of one iteration
     """One iteration: ``q-dot`` from the solver at ``cfg``, the joint-space guard, then
     ``cfg.integrate(q-dot, dt)``.
 
-    **The step check** of solvers that have one (:attr:`Solver.step_check
-    <ctrqp.solvers.base.Solver.step_check>`, m): a step whose tip lands farther than that
-    from its own first-order prediction ``p + Jp q-dot dt`` crossed a nonlinearity the
-    Jacobian did not see -- a curvature transition passing a tube end (the forward map has a
-    kink there), a near-singular configuration, a large null-space motion. Then only the
-    first half of the step is taken and the solver asked again, at the point reached, for the
-    remaining half interval (up to ``splits`` times).
+    Solvers with a step check (:attr:`Solver.step_check <ctrqp.solvers.base.Solver.step_check>`,
+    m; TSGP and the QP by default) have their steps checked against the mechanics, up to
+    ``splits`` times per iteration:
+
+    * **kinks** -- a step that crosses a kink of the forward map
+      (:attr:`ctrqp.description.RobotDescription.kinks`) is taken up to just past the kink and
+      re-planned there, with the Jacobians of the far side, for the rest of the interval;
+      where the plan from the far side points back across the same kink, the step is
+      re-planned on the kink (:class:`OnKink`, unless that leaves the solver no solution);
+      with no re-plan left, a step stops at the kink instead of crossing it;
+    * **prediction** -- a step whose tip lands farther than ``step_check`` from its own
+      first-order prediction ``p + Jp q-dot dt`` crossed another nonlinearity the Jacobian
+      did not see (a near-singular configuration, a large null-space motion): only its first
+      half is taken and the rest of the interval re-planned from there.
     """
+    out, qdot, tau = _step(cfg, stack, solver, dt)
     check = solver.step_check
-    out = solver.solve(cfg, stack, dt)
-    qdot, tau = guard(cfg, out.qdot, dt)
-    nxt = cfg.integrate(qdot, dt)
-    if check is None or splits == 0:
-        return Step(nxt, out, qdot, tau)
-    predicted = cfg.tip + cfg.kinematics().Jp @ (qdot * dt)
-    if np.linalg.norm(nxt.tip - predicted) <= check:
-        return Step(nxt, out, qdot, tau)
-    half = cfg.integrate(qdot, 0.5 * dt)
-    rest = control_step(half, stack, solver, 0.5 * dt, splits=splits - 1)
+    if check is None:
+        return Step(cfg.integrate(qdot, dt), out, qdot, tau)
+    kinks = cfg.robot.kinks
+    crossing = kinks.first_crossing(cfg.q, qdot * dt)
+    if splits == 0:  # no re-plan left: stop at a kink rather than cross it unchecked
+        t = 1.0 if crossing is None else crossing[0]
+        return Step(cfg.integrate(qdot, t * dt), out, t * qdot, tau)
+    t = 1.0
+    if crossing is not None:
+        rate = abs(float(kinks.K[crossing[1]] @ qdot)) * dt
+        t = min(1.0, crossing[0] + KINK_OVERSHOOT / rate)
+    part = cfg.integrate(qdot, t * dt)
+    predicted = cfg.tip + cfg.kinematics().Jp @ (qdot * t * dt)
+    if np.linalg.norm(part.tip - predicted) > check:  # nonlinear before any kink: halve
+        t *= 0.5
+        part = cfg.integrate(qdot, t * dt)
+        rest = control_step(part, stack, solver, (1.0 - t) * dt, splits=splits - 1)
+    elif t < 1.0 and crossing is not None:  # a kink: re-plan from its far side
+        rest = _past_kink(part, stack, solver, (1.0 - t) * dt, crossing[1], splits - 1)
+    else:
+        return Step(part, out, qdot, tau)
     mean = (rest.configuration.q - cfg.q) / dt
     return Step(rest.configuration, out, mean, min(tau, rest.guard), rest.splits + 1)
+
+
+def _past_kink(cfg: Configuration, stack: Sequence[Task], solver: Solver, dt: float, k: int,
+               splits: int) -> Step:
+    """The rest of an iteration from just past kink ``k``: re-planned there, on the kink
+    (:class:`OnKink`) where the plan from this side points back across it."""
+    back = cfg.robot.kinks.first_crossing(cfg.q, _step(cfg, stack, solver, dt)[1] * dt)
+    slide = OnKink(cfg.robot, k)
+    if back is not None and back[1] == k and all(x.name != slide.name for x in stack):
+        try:
+            return control_step(cfg, [*stack, slide], solver, dt, splits=splits)
+        except NoSolutionFound:  # no room for the extra row: re-plan without it
+            pass
+    return control_step(cfg, stack, solver, dt, splits=splits)
 
 
 def _reason(exc: CtrqpError) -> str:
@@ -152,7 +218,7 @@ def simulate(robot: RobotDescription, q0, trajectory: Trajectory | np.ndarray,
              obstacles: Sequence[Obstacle] = (), controller: str | None = None,
              scenario: str = "scenario", index: str = "vmi_weighted",
              index_sense: str = "max", compliance_direction=None, progress: bool = False,
-             raise_on_failure: bool = True) -> SimulationResult:
+             raise_on_failure: bool = True, keep_shapes: bool = True) -> SimulationResult:
     """Run the closed loop of the module notes and return what it recorded.
 
     ``stack`` is a list of tasks; those that follow the trajectory are re-targeted each step.
@@ -160,7 +226,8 @@ def simulate(robot: RobotDescription, q0, trajectory: Trajectory | np.ndarray,
     is the constant tip wrench ``[F, L]`` (world frame). ``index`` names the scenario's
     optimised index (one of :data:`ctrqp.indices.INDICES`) and ``index_sense`` whether it is
     maximised or minimised. ``compliance_direction`` is the ``nu`` of the recorded oriented
-    compliance (default: the load's force direction, or -e3).
+    compliance (default: the load's force direction, or -e3). ``keep_shapes=False`` records no
+    backbones (long runs).
 
     Raises :class:`SimulationError` (with ``.step`` and the partial ``.result``) if a step
     fails and ``raise_on_failure``; otherwise returns the partial result with ``error`` set.
@@ -172,7 +239,7 @@ def simulate(robot: RobotDescription, q0, trajectory: Trajectory | np.ndarray,
     rec = Recorder(controller=name, scenario=scenario, dt=dt, q0=q0,
                    trajectory=path, obstacles=obstacles, index=index,
                    index_sense=index_sense, compliance_direction=unit_direction(
-                       compliance_direction, w))
+                       compliance_direction, w), keep_shapes=keep_shapes)
 
     def fail(step: int, why: str, exc: BaseException) -> SimulationResult:
         where = np.round(path.points[step], 6).tolist()

@@ -22,9 +22,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ctrqp.errors import ConfigurationError, RobotDefinitionError
+from ctrqp.joint_space import JOINT_MARGIN, JointSpace, Kinks
 
-__all__ = ["DEFAULT_MAX_STEP", "ENDS_TOLERANCE", "JOINT_MARGIN", "JointSpace", "RobotDescription",
-           "Tube", "joint_name", "joint_names"]
+__all__ = ["DEFAULT_MAX_STEP", "ENDS_TOLERANCE", "JOINT_MARGIN", "JointSpace", "Kinks",
+           "RobotDescription", "Tube", "joint_name", "joint_names"]
 
 
 DEFAULT_MAX_STEP = 0.003
@@ -35,47 +36,6 @@ ENDS_TOLERANCE = 1e-12
 the next outer one and still count as ending with it (``beta_i = s_e,i - l_i`` is not exact
 in floating point; the core then treats the two ends as equal), and an exposed length or a
 base may pass its limit by this much."""
-
-
-JOINT_MARGIN = 1e-4
-"""Distance (m) that limit-safe steps keep from the joint-space boundary (where the adaptive
-joint-limit weight is infinite): the default margin of :meth:`JointSpace.step_rows`."""
-
-
-@dataclass(frozen=True)
-class JointSpace:
-    """The joint space as a polytope ``G q <= c`` (``alpha`` free); ``names`` label the rows.
-
-    With ordered bases the rows are the box ``lo <= gamma <= hi`` of
-    :attr:`RobotDescription.gamma_bounds` (``gamma`` is affine in ``q``); without, the gamma
-    limits and ``beta_i <= 0``.
-    """
-
-    G: np.ndarray
-    c: np.ndarray
-    names: tuple[str, ...]
-
-    def slack(self, q: np.ndarray) -> np.ndarray:
-        """``c - G q`` (m): >= 0 inside."""
-        return self.c - self.G @ q
-
-    def step_rows(self, q: np.ndarray, dt: float, margin: float = JOINT_MARGIN
-                  ) -> tuple[np.ndarray, np.ndarray]:
-        """``(G, h)`` with ``G q-dot <= h`` keeping every row ``margin`` inside over the step
-        ``dt``, or, where it is already closer, no closer: ``G (q + dt q-dot) <=
-        max(c - margin, G q)``. ``q-dot = 0`` always satisfies them."""
-        return self.G, np.maximum(self.slack(q) - margin, 0.0) / dt
-
-    def step_fraction(self, q: np.ndarray, step: np.ndarray, margin: float = JOINT_MARGIN
-                      ) -> float:
-        """The largest ``tau`` in ``[0, 1]`` with ``q + tau step`` inside the rows of
-        :meth:`step_rows` (a ratio test; 1 when the whole step stays inside)."""
-        room = np.maximum(self.slack(q) - margin, 0.0)
-        rate = self.G @ step
-        tau = 1.0
-        for k in np.flatnonzero(rate > room):
-            tau = min(tau, float(room[k] / rate[k]))
-        return max(tau, 0.0)
 
 
 @dataclass(frozen=True)
@@ -262,6 +222,25 @@ class RobotDescription:
         keep = np.isfinite(cc)
         return JointSpace(G[keep], cc[keep], tuple(nm for nm, k in zip(names, keep, strict=True)
                                                    if k))
+
+    @functools.cached_property
+    def kinks(self) -> Kinks:
+        """Where the forward map has kinks (see :class:`Kinks`)."""
+        rows, e, names = [], [], []
+        table = self.tube_table
+        for i in range(self.n):
+            row = np.zeros(self.dof)
+            row[2 * i + 1] = 1.0
+            rows.append(row)
+            e.append(table[i, 3])
+            names.append(f"transition_{i + 1}=base")
+            for j in range(i + 1, self.n):
+                row = np.zeros(self.dof)
+                row[2 * i + 1], row[2 * j + 1] = 1.0, -1.0
+                rows.append(row)
+                e.append(table[i, 3] - table[j, 4])
+                names.append(f"transition_{i + 1}=end_{j + 1}")
+        return Kinks(np.array(rows), np.array(e), tuple(names))
 
     def check_q(self, q: ArrayLike, *, strict: bool = False) -> np.ndarray:
         """Validate a joint vector and return it as a float array.

@@ -34,11 +34,15 @@ class Recorder:
     """Collects the steps of one run; :meth:`finish` returns the result.
 
     ``compliance_direction`` is the ``nu`` of the recorded oriented compliance (unit 3-vector).
+    ``keep_shapes=False`` keeps no backbones and tip Jacobians (for long runs: the record then
+    grows by a few hundred bytes per step).
     """
 
     def __init__(self, *, controller: str, scenario: str, dt: float, q0: np.ndarray,
                  trajectory: Trajectory, obstacles: Sequence[Obstacle], index: str,
-                 index_sense: str, compliance_direction: np.ndarray) -> None:
+                 index_sense: str, compliance_direction: np.ndarray,
+                 keep_shapes: bool = True) -> None:
+        self.keep_shapes = keep_shapes
         self.result = SimulationResult(
             controller=controller, scenario=scenario, dt=float(dt), q0=np.array(q0),
             tip0=np.full(3, np.nan), steps_planned=len(trajectory), index_name=index,
@@ -85,8 +89,9 @@ class Recorder:
         row["alpha"].append(float(out.alpha))
         row["residual"].append(float(np.max(np.abs(out.residual))))
         row["step_time"].append(time.perf_counter() - step_start)
-        self.result.backbones.append(shape.positions.copy())
-        self.jacobians.append(kin.Jp.copy())
+        if self.keep_shapes:
+            self.result.backbones.append(shape.positions.copy())
+            self.jacobians.append(kin.Jp.copy())
 
     def finish(self, error: str | None = None, step: int | None = None) -> SimulationResult:
         """The result so far; ``error`` / ``step`` mark a run that stopped."""

@@ -13,7 +13,7 @@ import numpy as np
 
 from ctrqp.indices import index_names
 
-__all__ = ["STEP_FIELDS", "SimulationResult", "named_results", "to_jsonable"]
+__all__ = ["STEP_FIELDS", "SimulationResult", "metrics_table", "named_results", "to_jsonable"]
 
 STEP_FIELDS = ("q", "qdot", "tip", "target", "position_error", "obstacle_distance",
                "closest_point", "closest_arc_length", "n_active", "solve_time", "step_time",
@@ -235,3 +235,40 @@ def to_jsonable(x):
     if isinstance(x, (np.floating, float)):
         return float(x) if math.isfinite(float(x)) else None
     return x
+
+
+def _fmt(x, scale: float = 1.0, digits: int = 3) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x * scale:.{digits}f}"
+
+
+def _g(x) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.4g}"
+
+
+def metrics_table(metrics: dict[str, dict]) -> str:
+    """The comparison table of ``{controller: metrics}`` (see :meth:`SimulationResult.metrics`),
+    as ``ctrqp run`` and ``ctrqp compare`` print it."""
+    cols = [("controller", 12), ("steps", 9), ("done", 5), ("mean err", 9), ("max err", 9),
+            ("final err", 9), ("min index", 10), ("mean index", 10), ("min dist", 9),
+            ("peak |ω|", 9), ("peak |v|", 9), ("guard", 6), ("step ms", 8)]
+    units = ["", "", "", "mm", "mm", "mm", "", "", "mm", "rad/s", "mm/s", "steps", ""]
+    head = " ".join(f"{c:<{w}}" if i == 0 else f"{c:>{w}}" for i, (c, w) in enumerate(cols))
+    unit = " ".join(f"{u:<{w}}" if i == 0 else f"{u:>{w}}"
+                    for i, (u, (_, w)) in enumerate(zip(units, cols, strict=True)))
+    lines = [head, unit, "-" * len(head)]
+    for name, m in metrics.items():
+        step_ms = (1e3 * m["wall_time"] / m["steps"]) if m.get("steps") else None
+        row = [name, f"{m['steps']}/{m['steps_planned']}", "yes" if m["completed"] else "NO",
+               _fmt(m["mean_position_error"], 1e3), _fmt(m["max_position_error"], 1e3),
+               _fmt(m["final_position_error"], 1e3), _g(m["min_index"]), _g(m["mean_index"]),
+               _fmt(m["min_obstacle_distance"], 1e3, 2), _fmt(m["peak_rotation_speed"]),
+               _fmt(m["peak_translation_speed"], 1e3),
+               "-" if m.get("guard_events") is None else str(m["guard_events"]),
+               _fmt(step_ms, 1.0, 1)]
+        lines.append(" ".join(f"{v:<{w}}" if i == 0 else f"{v:>{w}}"
+                              for i, (v, (_, w)) in enumerate(zip(row, cols, strict=True))))
+    return "\n".join(lines)

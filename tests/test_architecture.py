@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1] / "ctrqp"
 
 LAYERS = [
     ["errors", "version"],
+    ["joint_space"],
     ["description"],
     ["mechanics"],
     ["derivatives"],

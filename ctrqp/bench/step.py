@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-__all__ = ["bench_step"]
+__all__ = ["bench_step", "step_table"]
 
 
 def _stats(values) -> dict:
@@ -137,3 +137,21 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
                            "failures": failures[name]} for name, rec in times.items()},
         "skipped": skipped,
     }
+
+
+def _fmt(x) -> str:
+    return "-" if x is None else f"{x:.3f}"
+
+
+def step_table(data: dict) -> str:
+    """The table ``ctrqp bench step`` prints."""
+    hdr = (f"{'solver':<16}{'step ms':>10}{'p10':>8}{'p90':>8}{'kinem. ms':>11}"
+           f"{'solve ms':>10}{'backend ms':>12}{'fail':>6}")
+    lines = [hdr, "-" * len(hdr)]
+    for name, rec in data["solvers"].items():
+        def med(key, rec=rec):
+            return _fmt(rec[key]["median_ms"])
+        lines.append(f"{name:<16}{med('step'):>10}{_fmt(rec['step']['p10_ms']):>8}"
+                     f"{_fmt(rec['step']['p90_ms']):>8}{med('kinematics'):>11}"
+                     f"{med('solve'):>10}{med('backend'):>12}{rec['failures']:>6}")
+    return "\n".join(lines)
