@@ -452,10 +452,14 @@ def test_infeasible_qp_raises_with_the_problem(backend):
              Fixed(ub=np.full(6, 0.5), lb=np.full(6, -0.5), name="bounds")]
     with pytest.raises(NoSolutionFound) as info:
         QP(backend).solve(synthetic_kin(), stack, 0.1)
-    assert isinstance(info.value.problem, qpsolvers.Problem)
+    assert info.value.problem["A"].shape == (1, 6)
+    # the message names the conflict: the row and the bound it cannot pass, nothing else
+    msg = str(info.value)
+    assert "conflicting rows and bounds: rows:row0" in msg and "bounds:alpha_1_max" in msg
+    assert "alpha_2" not in msg and "beta_1" not in msg
     conflict = [Fixed(G=np.eye(6)[:1], h=np.array([-1.0]), name="g"),
                 Fixed(G=-np.eye(6)[:1], h=np.array([-1.0]), name="g2")]
-    with pytest.raises(NoSolutionFound):
+    with pytest.raises(NoSolutionFound, match=r"g:row0.*g2:row0"):
         QP(backend).solve(synthetic_kin(), conflict, 0.1)
 
 
@@ -465,7 +469,7 @@ def test_unknown_or_missing_backend():
     assert str(qpsolvers.available_solvers) in str(info.value)
     with pytest.raises(SolverNotAvailable):
         QP(3)
-    from ctrqp.solvers.qp import known_backends
+    from ctrqp.solvers.backends import known_backends
 
     assert set(BACKENDS) <= set(known_backends())
     missing = sorted(set(known_backends()) - set(BACKENDS))

@@ -10,7 +10,12 @@ import numpy as np
 
 from ctrqp.configuration import Configuration
 from ctrqp.derivatives import Kinematics
-from ctrqp.errors import ConfigurationError, NoSolutionFound, SolverNotAvailable
+from ctrqp.errors import (
+    ConfigurationError,
+    NoSolutionFound,
+    SolverNotAvailable,
+    TaskDefinitionError,
+)
 from ctrqp.solvers.problem import TaskProblem, build_problem
 from ctrqp.solvers.result import SolverResult
 from ctrqp.tasks import stack_kinematics
@@ -31,6 +36,10 @@ class Solver:
     """
 
     name = "solver"
+    soft_rows: bool = False
+    """Whether the solver honours soft rows (``soft=True`` tasks)."""
+    priorities: bool = False
+    """Whether the solver resolves several priority levels."""
     step_check: float | None = None
     """Tolerance (m) of the control loop's step check for this solver
     (:func:`ctrqp.control.control_step`), ``None``: one iteration per point, unchecked (the
@@ -60,6 +69,7 @@ class Solver:
             raise ConfigurationError(f"{self.name}: solve() needs a Configuration or "
                                      f"Kinematics, got {type(state).__name__}")
         problem = build_problem(kin, stack, dt)
+        self._check_rows(problem)
         qdot, alphas, backend_time, info = self._solve(problem)
         qdot = np.asarray(qdot, dtype=np.float64)
         if qdot.shape != (problem.n,) or not np.all(np.isfinite(qdot)):
@@ -73,6 +83,17 @@ class Solver:
             alphas=dict(alphas), values={o.name: float(o.value) for o in problem.objectives},
             violated=problem.violations(qdot), solve_time=time.perf_counter() - start,
             backend_time=backend_time, problem=problem, info=info)
+
+    def _check_rows(self, problem: TaskProblem) -> None:
+        """Refuse soft rows or priority levels the solver cannot honour, naming who can."""
+        soft = problem.row_cost is not None and bool(np.any(problem.row_cost))
+        levels = problem.row_level is not None and np.unique(problem.row_level).size > 1
+        if (soft and not self.soft_rows) or (levels and not self.priorities):
+            what = "soft rows" if soft and not self.soft_rows else "several priority levels"
+            raise TaskDefinitionError(
+                f"{self.name} takes hard rows of one priority level; the stack has {what}: "
+                "use the QP solver (ctrqp.solvers.QP), which honours both"
+                + ("" if levels else " (or DLS, which weighs soft rows by their cost)"))
 
     def _active_inequalities(self, problem: TaskProblem, qdot: np.ndarray) -> tuple[str, ...]:
         return ()

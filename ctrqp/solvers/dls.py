@@ -23,7 +23,8 @@ class DLS(Solver):
     As in Section V: ``W_t = tracking_weight I``, ``W_D = damping I`` and
     ``W_J = joint_weight W(q)`` with ``W`` the stack's weight (the adaptive joint-limit weight
     of :class:`ctrqp.tasks.JointLimits`; identity without a weight task); defaults
-    ``damping = joint_weight = 1e-3``, ``tracking_weight = 1``. With both ``damping`` and
+    ``damping = joint_weight = 1e-3``, ``tracking_weight = 1``; soft rows weigh
+    ``tracking_weight * cost``. With both ``damping`` and
     ``joint_weight`` going to 0 in a fixed ratio the answer tends to RR with the weight
     ``damping I + joint_weight W``. Objectives are ignored (``alpha = 0``), inequalities
     reported in ``violated``. Raises :class:`NoSolutionFound` when the matrix to invert has a
@@ -32,6 +33,7 @@ class DLS(Solver):
     """
 
     name = "dls"
+    soft_rows = True
 
     def __init__(self, *, damping: float = 1e-3, joint_weight: float = 1e-3,
                  tracking_weight: float = 1.0, step_check: float | None = None,
@@ -50,14 +52,17 @@ class DLS(Solver):
     def _solve(self, problem):
         t0 = time.perf_counter()
         A, b, n = problem.A, problem.b, problem.n
-        H = (self.tracking_weight * (A.T @ A) + self.damping * np.eye(n)
+        # W_t: tracking_weight on hard rows, tracking_weight * cost on soft ones
+        cost = problem.row_cost if problem.row_cost is not None else np.zeros(len(b))
+        wt = self.tracking_weight * np.where(cost > 0.0, cost, 1.0)
+        H = (A.T @ (wt[:, None] * A) + self.damping * np.eye(n)
              + self.joint_weight * problem.W)
         cond = float(np.linalg.cond(H))
         if not cond <= self.max_condition:
             raise NoSolutionFound(
                 f"DLS: J^T W_t J + W_D + W_J is singular (condition number {cond:.3g} > "
                 f"{self.max_condition:.3g}); increase the damping", problem=problem.as_dict())
-        qdot = np.linalg.solve(H, self.tracking_weight * (A.T @ b))
+        qdot = np.linalg.solve(H, A.T @ (wt * b))
         elapsed = time.perf_counter() - t0
         alphas = {ob.name: 0.0 for ob in problem.objectives}
         return qdot, alphas, elapsed, {"condition": cond}

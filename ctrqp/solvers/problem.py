@@ -53,6 +53,16 @@ class TaskProblem:
     """The robot's joint space over the step as rows ``(G, h, names)`` (``G q-dot <= h``)."""
     row_hessians: np.ndarray | None = field(default=None, repr=False)
     """The derivatives of the equality rows that provide them (``Equality.dA``), stacked."""
+    row_cost: np.ndarray | None = field(default=None, repr=False)
+    """Per equality row: 0 for a hard row, the task's ``cost`` for a soft one."""
+    row_level: np.ndarray | None = field(default=None, repr=False)
+    """Per equality row: the task's ``priority`` (0 is the highest)."""
+
+    @property
+    def plain(self) -> bool:
+        """Whether every equality row is hard and of one level (the paper's problem)."""
+        return (self.row_cost is None or not np.any(self.row_cost)) and (
+            self.row_level is None or np.unique(self.row_level).size <= 1)
 
     @property
     def has_inequalities(self) -> bool:
@@ -122,6 +132,8 @@ class _Assembly:
         self.A: list[np.ndarray] = []
         self.b: list[np.ndarray] = []
         self.dA: list[np.ndarray] = []
+        self.cost: list[float] = []
+        self.level: list[int] = []
         self.eq_names: list[str] = []
         self.W: np.ndarray | None = None
         self.objectives: list[Objective] = []
@@ -134,7 +146,7 @@ class _Assembly:
         self.ub_names = [""] * n
         partial.update(A=self.A, b=self.b, G=self.G, h=self.h, objectives=self.objectives)
 
-    def equality(self, eq: Equality, name: str) -> None:
+    def equality(self, eq: Equality, name: str, task: Task) -> None:
         if eq.A.shape[1] != self.n:
             raise TaskDefinitionError(
                 f"task {name!r}: equality rows have {eq.A.shape[1]} columns for {self.n} "
@@ -143,6 +155,8 @@ class _Assembly:
         _finite(eq.b, f"task {name!r}: equality target b", self.partial)
         self.A.append(eq.A)
         self.b.append(eq.b)
+        self.cost += [task.cost if task.soft else 0.0] * eq.A.shape[0]
+        self.level += [task.priority] * eq.A.shape[0]
         if eq.dA is not None:
             self.dA.append(eq.dA)
         self.eq_names += _qualified(eq.names, name)
@@ -209,7 +223,8 @@ class _Assembly:
             h=np.concatenate(self.h) if self.h else np.zeros(0),
             ineq_names=tuple(self.ineq_names), lb=self.lb, ub=self.ub,
             lb_names=self.lb_names, ub_names=self.ub_names,
-            row_hessians=np.concatenate(self.dA) if self.dA else None)
+            row_hessians=np.concatenate(self.dA) if self.dA else None,
+            row_cost=np.array(self.cost), row_level=np.array(self.level, dtype=int))
 
 
 def _factor_weight(problem: TaskProblem) -> TaskProblem:
@@ -244,7 +259,7 @@ def build_problem(kin: Kinematics, stack: Sequence[Task], dt: float) -> TaskProb
         name = task.name
         eq = task.equality(kin, dt)
         if eq is not None:
-            parts.equality(eq, name)
+            parts.equality(eq, name, task)
         wt = task.weight(kin)
         if wt is not None:
             parts.weight(wt, name)

@@ -31,6 +31,11 @@ GPM_equation (its sign says whether the index is increased or decreased).
 (the registry is :func:`task_types`); :attr:`Task.file_inputs` names the constructor
 arguments a scenario fills in itself (the robot, the obstacle cloud, the target).
 
+**Hard, soft, priorities.** A task's equality rows are *hard* by default (constraints, the
+paper's form) or ``soft`` (``cost * ||A q-dot - b||^2`` in the QP's objective), and belong to
+the level ``priority`` (0 is the highest; the QP resolves levels lexicographically,
+:mod:`ctrqp.solvers.hierarchy`). The closed-form solvers take hard rows of one level only.
+
 **Trajectories.** Tasks that follow the trajectory (:attr:`Task.tracks_trajectory`) are
 re-targeted every step through :meth:`Task.set_target`, and only through it.
 
@@ -226,10 +231,21 @@ class Task:
     #: Whether the task follows the trajectory (re-targeted with :meth:`set_target`).
     tracks_trajectory: ClassVar[bool] = False
 
-    def __init__(self, *, name: str) -> None:
+    def __init__(self, *, name: str, soft: bool = False, cost: float = 1.0,
+                 priority: int = 0) -> None:
         if not isinstance(name, str) or not name:
             raise TaskDefinitionError(f"a task name must be a non-empty string, got {name!r}")
         self.name = name
+        if not isinstance(soft, (bool, np.bool_)):
+            raise TaskDefinitionError(f"task {name!r}: soft must be True or False, got {soft!r}")
+        self.soft = bool(soft)
+        self.cost = check_positive(cost, f"task {name!r}: cost")
+        if isinstance(priority, bool) or not isinstance(priority, (int, np.integer)) \
+                or priority < 0:
+            raise TaskDefinitionError(
+                f"task {name!r}: priority must be an integer >= 0 (0 is the highest), got "
+                f"{priority!r}")
+        self.priority = int(priority)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r})"

@@ -21,9 +21,9 @@ class BodyVelocity(Task):
 
     type_name = "body_velocity"
 
-    def __init__(self, s: float, velocity=None, *, angular=None,
-                 name: str = "body") -> None:
-        super().__init__(name=name)
+    def __init__(self, s: float, velocity=None, *, angular=None, soft: bool = False,
+                 cost: float = 1.0, priority: int = 0, name: str = "body") -> None:
+        super().__init__(name=name, soft=soft, cost=cost, priority=priority)
         self.s = check_positive(s, "BodyVelocity arc length s")
         if velocity is None and angular is None:
             raise TaskDefinitionError("BodyVelocity needs a velocity, an angular velocity or "

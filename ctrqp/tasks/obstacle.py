@@ -42,8 +42,9 @@ class ObstacleAvoidance(Task):
 
     def __init__(self, obstacles, *, threshold: float, speed: float, mode: str = "equality",
                  safety_distance: float = 0.0, approach_gain: float = 1.0, count: int = 1,
+                 soft: bool = False, cost: float = 1.0, priority: int = 0,
                  name: str = "obstacle") -> None:
-        super().__init__(name=name)
+        super().__init__(name=name, soft=soft, cost=cost, priority=priority)
         self.set_obstacles(obstacles)
         self.threshold = check_positive(threshold, "obstacle threshold")
         try:

@@ -32,8 +32,9 @@ class TipPosition(Task):
     tracks_trajectory = True
 
     def __init__(self, target=None, *, gain: float = 1.0, orientation=None,
-                 orientation_gain: float | None = None, name: str = "tip") -> None:
-        super().__init__(name=name)
+                 orientation_gain: float | None = None, soft: bool = False, cost: float = 1.0,
+                 priority: int = 0, name: str = "tip") -> None:
+        super().__init__(name=name, soft=soft, cost=cost, priority=priority)
         self.gain = check_gain(gain, "TipPosition gain")
         self.orientation_gain = (self.gain if orientation_gain is None else
                                  check_gain(orientation_gain, "TipPosition orientation_gain"))
