@@ -196,6 +196,18 @@ def _bench_scenarios(args, kwargs: dict) -> int:
     return 0
 
 
+def _bench_table(args, what: str, kwargs: dict) -> int:
+    from ctrqp.bench import qp
+
+    data = qp.bench_qp(quiet=args.quiet, **kwargs)
+    _print(args.quiet, qp.table(data))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(to_jsonable(data), indent=1))
+        _print(args.quiet, f"wrote {args.json}")
+    return 0
+
+
 def _bench_endurance(args) -> int:
     from ctrqp.bench.endurance import bench_endurance, table
 
@@ -222,6 +234,8 @@ def _cmd_bench(args) -> int:
         return _bench_scenarios(args, kwargs)
     if args.what == "endurance":
         return _bench_endurance(args)
+    if args.what == "qp":
+        return _bench_table(args, "qp", kwargs)
     if args.what in ("fk", "hessian"):
         from ctrqp import bench
 
@@ -323,7 +337,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.set_defaults(func=_cmd_compare)
 
     bench = sub.add_parser("bench", help="benchmarks (timings, not tests)")
-    bench.add_argument("what", choices=("fk", "hessian", "step", "scenarios", "endurance"))
+    bench.add_argument("what", choices=("fk", "hessian", "step", "scenarios", "endurance",
+                                        "qp"))
     bench.add_argument("--samples", type=_positive_int, default=None)
     bench.add_argument("--seed", type=int, default=None)
     bench.add_argument("--json", metavar="PATH", default=None)

@@ -1,9 +1,10 @@
 """The QP backends of :mod:`qpsolvers`: names, the settings ctrqp gives them, and one solve
 with a fallback order.
 
-A backend's answer is only taken after ctrqp checks the point itself (equality residual and
-inequality excess within ``feasibility_tol (1 + |rhs|)``); a backend that raises, reports no
-solution or returns an inaccurate point hands the problem to the next one of the order.
+A backend's answer is polished on the active set it reveals (:func:`polish`) and taken only
+after ctrqp checks the point itself (equality residual and inequality excess within
+``feasibility_tol (1 + |rhs|)``); a backend that raises, reports no solution or returns an
+inaccurate point hands the problem to the next one of the order.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import scipy.sparse as sp
 from ctrqp.errors import SolverNotAvailable
 
 __all__ = ["DEFAULT_SETTINGS", "PREFERRED_BACKENDS", "Attempt", "check_backend",
-           "default_backend", "known_backends", "solve_qp"]
+           "default_backend", "known_backends", "polish", "solve_qp"]
 
 
 #: Backends in order of preference for ``QP()`` without a name (dense, exact active sets first).
@@ -44,9 +45,9 @@ def _osqp_settings() -> dict:
 DEFAULT_SETTINGS: dict[str, dict] = {
     "osqp": _osqp_settings(),
     "proxqp": {"eps_abs": 1e-10, "eps_rel": 0.0, "max_iter": 10_000},
-    "clarabel": {"tol_gap_abs": 1e-13, "tol_gap_rel": 1e-13, "tol_feas": 1e-13,
-                 "tol_ktratio": 1e-11, "max_iter": 500},
-    "daqp": {},
+    "clarabel": {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11,
+                 "tol_ktratio": 1e-9, "max_iter": 500},
+    "daqp": {"primal_tol": 1e-10},
     "quadprog": {},
     "piqp": {"eps_abs": 1e-10, "eps_rel": 0.0},
     "qpalm": {"eps_abs": 1e-10, "eps_rel": 0.0},
@@ -120,6 +121,71 @@ def _excess(x, A, b, G, h, lb, ub) -> float:
     return float(max(np.max(p) for p in parts))
 
 
+POLISH_TOLERANCES = (1e-9, 1e-7, 1e-5, 1e-3)
+"""Scaled slacks below which :func:`polish` treats an inequality as active, tried in turn."""
+
+
+def _all_rows(G, h, lb, ub, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Inequalities and finite bounds as rows ``C x <= d``."""
+    C, d = [np.zeros((0, n))], [np.zeros(0)]
+    if G is not None:
+        C.append(np.asarray(G.todense() if sp.issparse(G) else G))
+        d.append(h)
+    eye = np.eye(n)
+    for bound, sign in ((ub, 1.0), (lb, -1.0)):
+        if bound is not None:
+            k = np.flatnonzero(np.isfinite(bound))
+            C.append(sign * eye[k])
+            d.append(sign * bound[k])
+    return np.vstack(C), np.concatenate(d)
+
+
+def polish(P, q, G, h, A, b, lb, ub, x: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The exact optimum on the active set that ``x`` (an approximate solution) reveals.
+
+    For each tolerance of :data:`POLISH_TOLERANCES` in turn, the inequalities with slack below
+    it ``(1 + |d|)`` are taken as equalities and the KKT system solved directly; the first
+    polished point that keeps every other row, satisfies the stationarity condition and has
+    every multiplier of an active inequality >= 0 (so it is the optimum) is returned, else
+    ``x``; with whether it was polished. Iterative backends (ADMM, interior points) stop at
+    1e-4 .. 1e-9: this brings their answers to the exact active-set solution.
+    """
+    n = x.shape[0]
+    C, d = _all_rows(G, h, lb, ub, n)
+    Aeq = np.zeros((0, n)) if A is None else np.asarray(A.todense() if sp.issparse(A) else A)
+    beq = np.zeros(0) if b is None else b
+    Pd = np.asarray(P.todense() if sp.issparse(P) else P)
+    slack = (d - C @ x) / (1.0 + np.abs(d))
+    tried: set[bytes] = set()
+    for tol in POLISH_TOLERANCES:
+        active = np.flatnonzero(slack <= tol)
+        if active.tobytes() in tried:
+            continue
+        tried.add(active.tobytes())
+        xp = _kkt(Pd, q, Aeq, beq, C, d, active)
+        if xp is not None:
+            return xp, True
+    return x, False
+
+
+def _kkt(P, q, Aeq, beq, C, d, active) -> np.ndarray | None:
+    """The equality-constrained optimum with ``C[active] x = d[active]``, if it is the
+    optimum of the whole problem (feasible, stationary, multipliers >= 0)."""
+    n = P.shape[0]
+    M = np.vstack([Aeq, C[active]])
+    K = np.block([[P, M.T], [M, np.zeros((M.shape[0], M.shape[0]))]])
+    rhs = np.concatenate([-q, beq, d[active]])
+    sol, *_ = np.linalg.lstsq(K, rhs, rcond=None)
+    xp, mult = sol[:n], sol[n + Aeq.shape[0]:]
+    free = np.setdiff1d(np.arange(len(d)), active)
+    keeps = np.all(C[free] @ xp <= d[free] + 1e-10 * (1.0 + np.abs(d[free])))
+    holds = np.allclose(M @ xp, rhs[n:], rtol=1e-9, atol=1e-13)
+    stationary = np.linalg.norm(P @ xp + q + M.T @ sol[n:]) <= 1e-8 * (
+        1.0 + np.linalg.norm(q) + np.linalg.norm(P @ xp))
+    signs = np.all(mult >= -1e-8 * (1.0 + np.abs(mult).max(initial=0.0)))
+    return xp if keeps and holds and stationary and signs else None
+
+
 def solve_qp(backends: Sequence[str], settings: dict[str, dict], P, q, G, h, A, b, lb, ub,
              feasibility_tol: float) -> tuple[np.ndarray | None, list[Attempt]]:
     """``min 1/2 x^T P x + q^T x`` s.t. ``A x = b``, ``G x <= h``, ``lb <= x <= ub`` with the
@@ -142,7 +208,11 @@ def solve_qp(backends: Sequence[str], settings: dict[str, dict], P, q, G, h, A, 
             continue
         wall = time.perf_counter() - t0
         x = None if sol.x is None else np.asarray(sol.x, dtype=np.float64).reshape(-1)
-        if not sol.found or x is None or x.shape != (n,) or not np.all(np.isfinite(x)):
+        if x is None or x.shape != (n,) or not np.all(np.isfinite(x)):
+            attempts.append(Attempt(name, f"no solution ({_status(sol)})", wall))
+            continue
+        x, polished = polish(P, q, G, h, A, b, lb, ub, x)
+        if not sol.found and not polished:  # an "almost solved" answer counts once polished
             attempts.append(Attempt(name, f"no solution ({_status(sol)})", wall))
             continue
         excess = _excess(x, A, b, G, h, lb, ub)
