@@ -51,7 +51,7 @@ from ctrqp.errors import (
 from ctrqp.indices import INDICES
 from ctrqp.recorder import Recorder, unit_direction
 from ctrqp.results import SimulationResult
-from ctrqp.scene.obstacles import Obstacle
+from ctrqp.scene.solids import Obstacle
 from ctrqp.scene.trajectory import Trajectory
 from ctrqp.solvers import Solver, make_solver
 from ctrqp.solvers.result import SolverResult
@@ -138,11 +138,14 @@ def control_step(cfg: Configuration, stack: Sequence[Task], solver: Solver, dt: 
       re-planned there, with the Jacobians of the far side, for the rest of the interval;
       where the plan from the far side points back across the same kink, the step is
       re-planned on the kink (:class:`OnKink`, unless that leaves the solver no solution);
-      with no re-plan left, a step stops at the kink instead of crossing it;
+      with no re-plan left, a step stops at the kink instead of crossing it, and a step
+      that a task does not admit is not taken at all;
     * **prediction** -- a step whose tip lands farther than ``step_check`` from its own
       first-order prediction ``p + Jp q-dot dt`` crossed another nonlinearity the Jacobian
-      did not see (a near-singular configuration, a large null-space motion): only its first
-      half is taken and the rest of the interval re-planned from there.
+      did not see (a near-singular configuration, a large null-space motion), and a step
+      that a task does not admit (:meth:`Task.admits <ctrqp.tasks.Task.admits>`: an
+      obstacle barrier's clearance): only its first half is taken and the rest of the
+      interval re-planned from there.
     """
     out, qdot, tau = _step(cfg, stack, solver, dt)
     check = solver.step_check
@@ -152,16 +155,25 @@ def control_step(cfg: Configuration, stack: Sequence[Task], solver: Solver, dt: 
     crossing = kinks.first_crossing(cfg.q, qdot * dt)
     if splits == 0:  # no re-plan left: stop at a kink rather than cross it unchecked
         t = 1.0 if crossing is None else crossing[0]
-        return Step(cfg.integrate(qdot, t * dt), out, t * qdot, tau)
+        last = cfg.integrate(qdot, t * dt)
+        if not _admitted(stack, last):  # a step a task refuses is not taken
+            return Step(cfg, out, 0.0 * qdot, tau)
+        return Step(last, out, t * qdot, tau)
     t = 1.0
     if crossing is not None:
         rate = abs(float(kinks.K[crossing[1]] @ qdot)) * dt
         t = min(1.0, crossing[0] + KINK_OVERSHOOT / rate)
     part = cfg.integrate(qdot, t * dt)
     predicted = cfg.tip + cfg.kinematics().Jp @ (qdot * t * dt)
-    if np.linalg.norm(part.tip - predicted) > check:  # nonlinear before any kink: halve
+    missed = np.linalg.norm(part.tip - predicted) > check
+    if missed or not _admitted(stack, part):  # halve (until admitted) and re-plan
         t *= 0.5
         part = cfg.integrate(qdot, t * dt)
+        while not _admitted(stack, part) and t > 2.0 ** -MAX_SPLITS:
+            t *= 0.5
+            part = cfg.integrate(qdot, t * dt)
+        if not _admitted(stack, part):
+            t, part = 0.0, cfg
         rest = control_step(part, stack, solver, (1.0 - t) * dt, splits=splits - 1)
     elif t < 1.0 and crossing is not None:  # a kink: re-plan from its far side
         rest = _past_kink(part, stack, solver, (1.0 - t) * dt, crossing[1], splits - 1)
@@ -169,6 +181,10 @@ def control_step(cfg: Configuration, stack: Sequence[Task], solver: Solver, dt: 
         return Step(part, out, qdot, tau)
     mean = (rest.configuration.q - cfg.q) / dt
     return Step(rest.configuration, out, mean, min(tau, rest.guard), rest.splits + 1)
+
+
+def _admitted(stack: Sequence[Task], cfg: Configuration) -> bool:
+    return all(task.admits(cfg.shape) for task in stack)
 
 
 def _past_kink(cfg: Configuration, stack: Sequence[Task], solver: Solver, dt: float, k: int,

@@ -31,7 +31,7 @@ from ctrqp import manipulability as mp
 from ctrqp.configuration import body_point
 from ctrqp.derivatives import Kinematics
 from ctrqp.errors import CtrqpError
-from ctrqp.scene.obstacles import Contact
+from ctrqp.scene.queries import Contact
 from ctrqp.weights import joint_limit_weights
 
 __all__ = ["INDICES", "RecordContext", "RecordedIndex", "index_names", "register_index"]

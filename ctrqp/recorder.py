@@ -22,7 +22,8 @@ import numpy as np
 from ctrqp.configuration import Configuration
 from ctrqp.indices import INDICES, RecordContext
 from ctrqp.results import STEP_FIELDS, SimulationResult
-from ctrqp.scene.obstacles import CloudQuery, Obstacle, clearance, merged_cloud
+from ctrqp.scene.queries import CloudQuery, clearance, merged_cloud
+from ctrqp.scene.solids import Obstacle
 from ctrqp.scene.trajectory import Trajectory
 from ctrqp.solvers.result import SolverResult
 from ctrqp.tasks import Task, stack_kinematics

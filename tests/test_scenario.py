@@ -252,7 +252,7 @@ def test_task_types_cover_the_task_classes():
     ("controllers", [], ["controllers", "no controller"]),
     ("obstacles", [{"type": "cuboid", "center": [0, 0, 0], "size": [0.01, 0, 0.01]}],
      ["obstacles[0].size", "> 0"]),
-    ("obstacles", [{"type": "sphere"}], ["obstacles[0].type", "sphere"]),
+    ("obstacles", [{"type": "torus"}], ["obstacles[0].type", "torus"]),
     ("obstacles", {"type": "cuboid"}, ["obstacles", "array of tables"]),
 ])
 def test_bad_values_name_file_key_and_reason(path, value, words):

@@ -15,6 +15,9 @@ start. Tiers:
     in a uniformly random orientation scaled by 0.5 .. 1.5, the obstacle turned with it and
     shifted by up to 5 mm, the load in a random direction with 0 .. 0.25 N.
 
+Scenarios with obstacles get one more controller, ``qp-barrier``: the QP with the obstacle
+task as a barrier instead of the paper's rows (:func:`with_barrier`).
+
 A drawn case is kept only if it is valid: the start has an equilibrium and lies in the joint
 space, every target is within reach, the start backbone is clear of the obstacles (drawing
 again otherwise; the number of draws is reported). A case is *feasible* when some controller
@@ -37,7 +40,7 @@ from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
 from ctrqp.errors import CtrqpError
-from ctrqp.scenario import Scenario, load_scenario
+from ctrqp.scenario import ControllerSpec, Scenario, TaskSpec, load_scenario
 from ctrqp.scene import Cuboid, PointCloud, Trajectory, clearance
 
 __all__ = ["FEASIBLE_ERROR", "PAPER_METRIC", "SCENARIOS", "TIERS", "bench_scenarios",
@@ -119,8 +122,29 @@ def perturbed(scn: Scenario, rng: np.random.Generator, tier: str) -> Scenario | 
                                wrench=wrench, tip0=tip0)
 
 
+def with_barrier(scn: Scenario) -> Scenario:
+    """``scn`` with one more controller, ``qp-barrier``: the QP with the obstacle task as a
+    barrier (:class:`ctrqp.tasks.ObstacleAvoidance`, ``mode="barrier"``, 3 points, 0.5 mm
+    safety distance) instead of the paper's rows."""
+    names = tuple(c.name for c in scn.controllers)
+    tasks = []
+    for spec in scn.tasks:
+        if spec.kind == "obstacle_avoidance":
+            tasks.append(dataclasses.replace(spec, controllers=spec.controllers or names))
+            tasks.append(TaskSpec(kind=spec.kind, cls=spec.cls, key=spec.key + "(barrier)",
+                                  name="barrier", controllers=("qp-barrier",),
+                                  options={**spec.options, "mode": "barrier", "count": 3,
+                                           "safety_distance": 5e-4, "name": "barrier"}))
+        else:
+            tasks.append(spec)
+    barrier = ControllerSpec(name="qp-barrier", kind="qp", backend="", options={})
+    return dataclasses.replace(scn, tasks=tuple(tasks), controllers=(*scn.controllers, barrier))
+
+
 def _draw(name: str, tier: str, seed: int, case: int) -> tuple[Scenario, int]:
     base = load_scenario(TASKS / f"{name}.toml")
+    if base.obstacles:
+        base = with_barrier(base)
     rng = np.random.default_rng((seed, SCENARIOS.index(name), TIERS.index(tier), case))
     for draws in range(1, 1001):
         scn = perturbed(base, rng, tier)
@@ -240,6 +264,17 @@ def _goals(name: str, feasible: list[dict]) -> dict:
     if name == "obstacle":
         goals["tsgp_positive_clearance"] = sum(
             _finite(x["min_distance"]) and x["min_distance"] > 0 for x in t) / n
+    if "qp-barrier" in feasible[0]["controllers"]:
+        clear = [r for r in feasible if any(
+            c["completed"] and _finite(c["max_error"]) and c["max_error"] <= FEASIBLE_ERROR
+            and _finite(c["min_distance"]) and c["min_distance"] > 0
+            for c in r["controllers"].values())]
+        runs = [r["controllers"]["qp-barrier"] for r in clear]
+        goals["qp_barrier_completed_on_clear_cases"] = (
+            sum(x["completed"] for x in runs) / len(runs) if runs else 1.0)
+        goals["qp_barrier_never_inside"] = float(all(
+            not (x["completed"] and _finite(x["min_distance"]) and x["min_distance"] < 0)
+            for r in feasible for x in [r["controllers"]["qp-barrier"]]))
     return goals
 
 

@@ -32,10 +32,14 @@ class TaskSpec:
     key: str
     name: str
 
-    def applies_to(self, controller: ControllerSpec) -> bool:
+    def applies_to(self, controller: ControllerSpec, listed: Sequence[str] = ()) -> bool:
+        """Whether the task goes to ``controller``: its name is among :attr:`controllers`, or
+        its kind is and that entry is not the name of another ``listed`` controller."""
         if self.controllers is None:
             return True
-        return controller.name in self.controllers or controller.kind in self.controllers
+        if controller.name in self.controllers:
+            return True
+        return controller.kind in self.controllers and controller.kind not in listed
 
 
 @dataclass(frozen=True)
@@ -113,7 +117,7 @@ class Scenario:
         for spec in self.tasks:
             task = _instantiate(self, spec, built)
             built[spec.name] = task
-            if spec.applies_to(controller):
+            if spec.applies_to(controller, [c.name for c in self.controllers]):
                 stack.append(task)
         return stack
 
@@ -146,7 +150,7 @@ class Scenario:
 
 def _instantiate(scn: Scenario, spec: TaskSpec, built: dict[str, Any]) -> Task:
     """The task of ``spec``, with the inputs the scenario provides (:attr:`Task.file_inputs`)."""
-    inputs = {"robot": scn.robot, "obstacles": scn.obstacle_cloud, "target": None}
+    inputs = {"robot": scn.robot, "obstacles": scn.obstacles, "target": None}
     kwargs = {**{k: inputs[k] for k in spec.cls.file_inputs}, **spec.options}
     if isinstance(kwargs.get("obstacle"), str):
         ref = kwargs["obstacle"]

@@ -15,7 +15,7 @@ from ctrqp.indices import INDICES
 from ctrqp.robot import PRESETS, Robot, Tube, preset
 from ctrqp.scenario.model import ControllerSpec, Scenario, TaskSpec
 from ctrqp.scenario.table import Table, list_of_tables
-from ctrqp.scene import Cuboid, Obstacle, PointCloud, Trajectory, clearance
+from ctrqp.scene import Capsule, Cuboid, Obstacle, PointCloud, Sphere, Trajectory, clearance
 from ctrqp.solvers import SOLVERS, parse_spec
 from ctrqp.tasks import task_types
 
@@ -226,27 +226,44 @@ def _parse_trajectory(t: Table, tip0: np.ndarray) -> Trajectory:
 
 
 def _parse_obstacle(t: Table, tip0: np.ndarray) -> Obstacle:
-    kind = t.string("type", choices=("cuboid", "points"))
+    kind = t.string("type", choices=("cuboid", "sphere", "capsule", "points"))
     o = _origin(t, tip0)
+    spacing = t.number("spacing", 0.0 if kind == "points" else 0.002, low=0.0,
+                       low_open=kind != "points", unit="m")
     try:
         if kind == "cuboid":
             center = t.vector("center", 3, unit="m") + o
             size = t.vector("size", 3, unit="m")
             if np.any(size <= 0):
                 raise t.error("size", f"edge lengths must be > 0 m, got {size.tolist()}")
-            spacing = t.number("spacing", 0.002, low=0.0, low_open=True, unit="m")
-            if np.max(size) / spacing > 500:
-                raise t.error("spacing", f"{spacing} m gives too many points for a "
-                                         f"{np.max(size)} m box (> 500 per edge)")
+            _check_samples(t, float(np.max(size)), spacing)
             t.done()
             return Cuboid(center, size, spacing)
+        if kind == "sphere":
+            center = t.vector("center", 3, unit="m") + o
+            radius = t.number("radius", low=0.0, low_open=True, unit="m")
+            _check_samples(t, 2.0 * radius, spacing)
+            t.done()
+            return Sphere(center, radius, spacing)
+        if kind == "capsule":
+            start, end = t.vector("start", 3, unit="m") + o, t.vector("end", 3, unit="m") + o
+            radius = t.number("radius", low=0.0, low_open=True, unit="m")
+            _check_samples(t, float(np.linalg.norm(end - start)) + 2.0 * radius, spacing)
+            t.done()
+            return Capsule(start, end, radius, spacing)
         points = t.matrix("points", 3) + o
         t.done()
-        return PointCloud(points)
+        return PointCloud(points, spacing)
     except ValueError as exc:
         if isinstance(exc, ScenarioError):
             raise
         raise t.error(None, str(exc)) from exc
+
+
+def _check_samples(t: Table, extent: float, spacing: float) -> None:
+    if extent / spacing > 500:
+        raise t.error("spacing", f"{spacing} m gives too many points for a {extent} m "
+                                 "obstacle (> 500 per edge)")
 
 
 def _parse_controllers(top: Table, source: str) -> tuple[ControllerSpec, ...]:

@@ -19,6 +19,8 @@ A task is a :class:`Task` with a ``name`` and any of the following (the base cla
     A performance-index gradient ``grad mu`` and a gain ``alpha`` (eq. GPM_equation).
 ``inequality(kin, dt) -> Inequality | None``
     Rows ``G q-dot <= h`` and bounds ``lb <= q-dot <= ub``.
+``admits(shape) -> bool``
+    Whether a step that ended at ``shape`` is acceptable (the loop re-plans it otherwise).
 
 **Gain.** Every task's ``gain`` means one thing: the multiplier on what the task asks for in
 one step. A task that yields rows asks, at gain 1, for the velocity that closes its error (or
@@ -276,6 +278,11 @@ class Task:
     def inequality(self, kin: Kinematics, dt: float) -> Inequality | None:
         """Rows ``G q-dot <= h`` and bounds, or ``None``."""
         return None
+
+    def admits(self, shape: Shape) -> bool:
+        """Whether a step that ends at ``shape`` is acceptable to the task (checked by the
+        control loop after the step is taken; e.g. an obstacle barrier's clearance)."""
+        return True
 
     # ------------------------------------------------------------------ helpers
     def row_names(self, *labels: str) -> tuple[str, ...]:

@@ -1,40 +1,68 @@
-"""Obstacle avoidance at the body point closest to an obstacle point cloud (Section V-C)."""
+"""Obstacle avoidance: the paper's rows at the closest point (Section V-C) and a barrier."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 
 from ctrqp.errors import SceneError, TaskDefinitionError
-from ctrqp.scene.obstacles import CloudQuery, Contact
+from ctrqp.scene.queries import CloudQuery, Contact, barrier_points, clearance, merged_cloud
+from ctrqp.scene.solids import Obstacle, PointCloud
 from ctrqp.tasks.base import Equality, Inequality, Task, check_dt, check_gain, check_positive
 
-__all__ = ["Contact", "ObstacleAvoidance"]
+__all__ = ["ACCEPT_TOLERANCE", "Contact", "ObstacleAvoidance"]
 
-_MODES = ("equality", "inequality", "both")
+_MODES = ("equality", "barrier", "inequality", "both")
+
+ACCEPT_TOLERANCE = 1e-5
+"""How far (m) a step actually taken may end inside an obstacle before the barrier refuses
+it (:meth:`ObstacleAvoidance.admits`)."""
+
+
+def _solids(obstacles) -> tuple[Obstacle, ...]:
+    """Obstacles as solids: an :class:`Obstacle`, a sequence of them, or a bare cloud
+    (``M x 3``, taken as a :class:`ctrqp.scene.PointCloud`)."""
+    if isinstance(obstacles, Obstacle):
+        return (obstacles,)
+    if isinstance(obstacles, Sequence) and obstacles and all(isinstance(o, Obstacle)
+                                                             for o in obstacles):
+        return tuple(obstacles)
+    try:
+        return (PointCloud(np.array(obstacles, dtype=np.float64).reshape(-1, 3)),)
+    except (TypeError, ValueError, SceneError):
+        raise TaskDefinitionError("obstacles must be ctrqp.scene obstacles or an M x 3 array "
+                                  "of points") from None
 
 
 class ObstacleAvoidance(Task):
-    """Avoid an obstacle given as a point cloud (``M x 3``, e.g. samples of its surface).
-
-    Each step, the backbone samples ``shape.positions`` (the fixed base point ``s = 0``
-    excluded) are matched to their nearest obstacle points
-    (:class:`ctrqp.scene.CloudQuery`); the closest pair gives ``k`` (unit, obstacle to
-    robot), the tangent ``t = R e3`` and ``rho = t x k`` (normalised). Below ``threshold``:
+    """Avoid obstacles: :mod:`ctrqp.scene` solids (:class:`~ctrqp.scene.Cuboid`,
+    :class:`~ctrqp.scene.Sphere`, :class:`~ctrqp.scene.Capsule`) or point clouds (an
+    ``M x 3`` array is a :class:`~ctrqp.scene.PointCloud`).
 
     ``mode="equality"`` (the paper, Section V-C)
-        rows ``rho^T J_v q-dot = speed`` and ``k^T J_v q-dot = 0`` at that point, with
-        ``J_v`` its position Jacobian: slide sideways at ``speed`` (m/s; its sign picks the
-        side) without approaching. The ``rho`` row is dropped where ``t`` is parallel to
-        ``k`` (possible only at the tip).
-    ``mode="inequality"`` (for the QP)
-        ``-k^T J_v q-dot <= approach_gain (d - safety_distance) / dt`` at up to ``count``
-        local minima of the distance along the backbone (closest first): the approach speed
-        is bounded by the remaining distance, so (to first order) no point gets closer than
-        ``safety_distance`` after the step.
+        each step the backbone samples (the base point ``s = 0`` excluded) are matched to
+        their nearest points of the obstacles' surface clouds (:class:`ctrqp.scene.CloudQuery`);
+        the closest pair gives ``k`` (unit, obstacle to robot), the tangent ``t = R e3`` and
+        ``rho = t x k``. Below ``threshold``: rows ``rho^T J_v q-dot = speed`` and
+        ``k^T J_v q-dot = 0`` at that point (``J_v`` its position Jacobian): slide sideways at
+        ``speed`` (m/s; its sign picks the side) without approaching. The ``rho`` row is
+        dropped where ``t`` is parallel to ``k`` (possible only at the tip).
+    ``mode="barrier"`` (for the QP and the limit-safe closed forms; ``"inequality"`` is its
+    0.1 name)
+        at up to ``count`` local minima of the *signed* distance ``d`` along the backbone
+        (densified between its samples, :func:`ctrqp.scene.barrier_points`) that are closer
+        than ``threshold``, the row ``-n^T J_v q-dot <= approach_gain (d - safety_distance)
+        / dt`` with ``n`` the obstacle's outward normal there: no point approaches by more
+        than ``approach_gain`` of its remaining distance per step (to first order), and a
+        point inside is pushed out. In the control loop the step actually taken is checked
+        (:meth:`admits`): a step that ends inside an obstacle is halved and
+        re-planned (:func:`ctrqp.control.control_step`); give ``safety_distance`` a little
+        room (e.g. 0.5 mm) for the curvature of the obstacle and of the map.
     ``mode="both"``
-        the equality rows at the closest point and the inequalities.
+        the paper's rows at the closest point and the barrier.
 
-    :meth:`closest` exposes the contact (for the body-VMI objective and for logging).
+    :meth:`closest` exposes the paper's contact (for the body-VMI objective and logging).
     """
 
     type_name = "obstacle_avoidance"
@@ -55,7 +83,7 @@ class ObstacleAvoidance(Task):
             raise TaskDefinitionError(f"speed must be finite, got {speed!r}")
         if mode not in _MODES:
             raise TaskDefinitionError(f"mode must be one of {_MODES}, got {mode!r}")
-        self.mode = mode
+        self.mode = "barrier" if mode == "inequality" else mode
         self.safety_distance = check_positive(safety_distance, "safety_distance",
                                               allow_zero=True)
         if self.safety_distance >= self.threshold:
@@ -69,13 +97,17 @@ class ObstacleAvoidance(Task):
         self._cache: tuple[object, list[Contact]] | None = None
 
     def set_obstacles(self, obstacles) -> None:
-        """Replace the obstacle point cloud (``M x 3``, m)."""
+        """Replace the obstacles (solids, or an ``M x 3`` cloud)."""
+        self.solids = _solids(obstacles)
+        cloud = merged_cloud(self.solids)
+        assert cloud is not None  # _solids gives at least one obstacle
         try:
-            self._query = CloudQuery(obstacles)
+            self._query = CloudQuery(cloud)
         except SceneError as exc:
             raise TaskDefinitionError(str(exc)) from None
         self.obstacles = self._query.cloud
         self._cache = None
+        self._barrier: tuple[object, list[float]] | None = None
 
     # ------------------------------------------------------------------ geometry
     def contacts(self, shape) -> list[Contact]:
@@ -92,22 +124,41 @@ class ObstacleAvoidance(Task):
         """The closest backbone-obstacle pair (active or not)."""
         return self.contacts(shape)[0]
 
-    def _used(self, shape) -> tuple[Contact | None, list[Contact]]:
-        cs = self.contacts(shape)
-        eq = cs[0] if self.mode in ("equality", "both") and cs[0].active else None
-        ineq = ([c for c in cs if c.active] if self.mode in ("inequality", "both") else [])
-        return eq, ineq
+    def _used(self, shape) -> Contact | None:
+        contact = self.contacts(shape)[0]
+        return contact if self.mode in ("equality", "both") and contact.active else None
+
+    def barrier(self, shape) -> list[float]:
+        """Arc lengths of the barrier's points at ``shape``: local minima of the signed
+        distance closer than ``threshold`` (at most ``count``; none in ``"equality"``
+        mode)."""
+        if self.mode not in ("barrier", "both"):
+            return []
+        if self._barrier is not None and self._barrier[0] is shape:
+            return self._barrier[1]
+        pts = barrier_points(shape, self.solids, self.count)
+        pos = np.array([np.interp(s, shape.s, shape.positions[:, k]) for s in pts
+                        for k in range(3)]).reshape(-1, 3)
+        near = [s for s, p in zip(pts, pos, strict=True) if self._nearest(p)[0] < self.threshold]
+        self._barrier = (shape, near)
+        return near
+
+    def _nearest(self, p: np.ndarray) -> tuple[float, np.ndarray]:
+        """The signed distance of ``p`` to the closest obstacle and that obstacle's normal."""
+        best = (np.inf, np.zeros(3))
+        for o in self.solids:
+            d, n = o.nearest(p[None, :])
+            if d[0] < best[0]:
+                best = (float(d[0]), n[0])
+        return best
 
     # ------------------------------------------------------------------ protocol
     def points(self, shape) -> list[float]:
-        eq, ineq = self._used(shape)
-        pts = [c.s for c in ineq]
-        if eq is not None:
-            pts.append(eq.s)
-        return sorted(set(pts))
+        eq = self._used(shape)
+        return sorted({*self.barrier(shape), *([] if eq is None else [eq.s])})
 
     def equality(self, kin, dt) -> Equality | None:
-        eq, _ = self._used(kin.shape)
+        eq = self._used(kin.shape)
         if eq is None:
             return None
         point = self.body_point(kin, eq.s)
@@ -119,12 +170,23 @@ class ObstacleAvoidance(Task):
         return Equality(dirs @ point.Jp, np.zeros(1), self.row_names("k"), dA=dA)
 
     def inequality(self, kin, dt) -> Inequality | None:
-        _, ineq = self._used(kin.shape)
-        if not ineq:
+        pts = self.barrier(kin.shape)
+        if not pts:
             return None
         dt = check_dt(dt)
-        G = np.vstack([-(c.k @ self.body_point(kin, c.s).Jp) for c in ineq])
-        h = np.array([self.approach_gain * (c.distance - self.safety_distance) / dt
-                      for c in ineq])
-        return Inequality(G=G, h=h, names=self.row_names(*[f"approach{j}"
-                                                            for j in range(len(ineq))]))
+        G, h = [], []
+        for s in pts:
+            point = self.body_point(kin, s)
+            d, n = self._nearest(point.position)
+            G.append(-(n @ point.Jp))
+            h.append(self.approach_gain * (d - self.safety_distance) / dt)
+        return Inequality(G=np.vstack(G), h=np.array(h),
+                          names=self.row_names(*[f"barrier{j}" for j in range(len(pts))]))
+
+    def admits(self, shape) -> bool:
+        """Whether ``shape`` is outside every obstacle (within :data:`ACCEPT_TOLERANCE`);
+        always true outside the barrier modes. The rows plan ``safety_distance`` of clearance,
+        so that a step whose first-order plan was off by less than that is still admitted."""
+        if self.mode not in ("barrier", "both"):
+            return True
+        return clearance(shape, self.solids)[0] >= -ACCEPT_TOLERANCE

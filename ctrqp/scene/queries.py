@@ -1,18 +1,12 @@
-"""Obstacles and the distance queries between them and a backbone.
+"""Distance queries between backbones and obstacles.
 
-Obstacles are :class:`Cuboid` (a solid box with a signed distance, sampled on its surface as
-the point cloud of the paper's obstacle map, Section V-C) or :class:`PointCloud` (a bare
-cloud, e.g. a scanned surface, whose distance is the nearest-point distance). Distances are
-measured from the backbone centre line (tube radii are not subtracted).
-
-Two queries:
-
-* :class:`CloudQuery` -- the paper's point of interest: the backbone samples matched to their
-  nearest cloud points with a k-d tree; local minima of that distance along the backbone are
-  the :class:`Contact` s. :class:`ctrqp.tasks.ObstacleAvoidance` and the recorded indices
-  use this one implementation.
-* :func:`clearance` -- the (signed) backbone-obstacle distance, on the backbone samples with
-  three linear in-betweens per interval.
+* :class:`CloudQuery` -- the paper's point of interest (Section V-C): the backbone samples
+  matched to their nearest points of an obstacle cloud with a k-d tree; local minima of that
+  distance along the backbone are the :class:`Contact` s. The paper's obstacle rows and the
+  recorded oriented VMI use this one implementation.
+* :func:`clearance` -- the signed backbone-obstacle distance, and :func:`barrier_points` --
+  its local minima along the backbone, on the backbone samples with three linear in-betweens
+  per interval: where the obstacle barrier puts its rows.
 """
 
 from __future__ import annotations
@@ -25,90 +19,13 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ctrqp.errors import SceneError
+from ctrqp.scene.solids import Obstacle
 
-__all__ = ["CloudQuery", "Contact", "Cuboid", "Obstacle", "PointCloud", "clearance",
-           "merged_cloud"]
-
-
-class Obstacle:
-    """Base class of obstacles: a surface point cloud ``points`` (M x 3, m) and a distance."""
-
-    points: np.ndarray
-
-    def distance(self, positions: np.ndarray) -> np.ndarray:
-        """Distance of each point (K x 3) to the obstacle (m); negative inside a solid."""
-        raise NotImplementedError
-
-
-def _finite_vector(value, name: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64).copy()
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise SceneError(f"{name} must be a finite 3-vector, got {value!r}")
-    return arr
-
-
-def _cuboid_surface(center: np.ndarray, size: np.ndarray, spacing: float) -> np.ndarray:
-    """Points on the six faces of a box, at most ``spacing`` apart (corners included)."""
-    axes = [np.linspace(-0.5 * size[i], 0.5 * size[i],
-                        max(2, math.ceil(size[i] / spacing) + 1)) for i in range(3)]
-    faces = []
-    for i in range(3):
-        j, k = [a for a in range(3) if a != i]
-        A, B = np.meshgrid(axes[j], axes[k], indexing="ij")
-        for side in (-0.5, 0.5):
-            P = np.zeros((A.size, 3))
-            P[:, i] = side * size[i]
-            P[:, j] = A.ravel()
-            P[:, k] = B.ravel()
-            faces.append(P)
-    P = np.unique(np.round(np.vstack(faces), 12), axis=0)
-    return P + center
-
-
-class Cuboid(Obstacle):
-    """An axis-aligned solid box (``center``, edge lengths ``size``, m) whose surface is
-    sampled every ``spacing`` m into the point cloud ``points``."""
-
-    def __init__(self, center, size, spacing: float = 0.002) -> None:
-        self.center = _finite_vector(center, "cuboid center")
-        self.size = _finite_vector(size, "cuboid size")
-        if np.any(self.size <= 0):
-            raise SceneError(f"cuboid edge lengths must be > 0, got {self.size}")
-        if not (math.isfinite(spacing) and spacing > 0):
-            raise SceneError(f"cuboid point spacing must be > 0, got {spacing}")
-        self.spacing = float(spacing)
-        self.points = _cuboid_surface(self.center, self.size, self.spacing)
-
-    def __repr__(self) -> str:
-        return (f"Cuboid(center={self.center.tolist()}, size={self.size.tolist()}, "
-                f"spacing={self.spacing})")
-
-    def distance(self, positions: np.ndarray) -> np.ndarray:
-        """Signed distance of each point to the box (m): negative inside."""
-        d = np.abs(np.atleast_2d(positions) - self.center) - 0.5 * self.size
-        outside = np.linalg.norm(np.maximum(d, 0.0), axis=1)
-        inside = np.minimum(np.max(d, axis=1), 0.0)
-        return outside + inside
-
-
-class PointCloud(Obstacle):
-    """A bare obstacle point cloud (M x 3, m); its distance is to the nearest point."""
-
-    def __init__(self, points) -> None:
-        P = np.asarray(points, dtype=np.float64)
-        if P.ndim != 2 or P.shape[1] != 3 or len(P) < 1 or not np.all(np.isfinite(P)):
-            raise SceneError(f"a point cloud must be a finite M x 3 array, got {P.shape}")
-        self.points = P
-
-    def __repr__(self) -> str:
-        return f"PointCloud({len(self.points)} points)"
-
-    def distance(self, positions: np.ndarray) -> np.ndarray:
-        return cKDTree(self.points).query(np.atleast_2d(positions))[0]
+__all__ = ["CloudQuery", "Contact", "barrier_points", "clearance", "merged_cloud"]
 
 
 def merged_cloud(obstacles: Sequence[Obstacle]) -> np.ndarray | None:
-    """Every obstacle's points stacked (M x 3), or ``None`` without obstacles."""
+    """Every obstacle's surface points stacked (M x 3), or ``None`` without obstacles."""
     if not obstacles:
         return None
     return np.vstack([o.points for o in obstacles])
@@ -189,7 +106,12 @@ class CloudQuery:
                        active=dist < threshold)
 
 
-def _densify(s: np.ndarray, P: np.ndarray, factor: int = 4) -> tuple[np.ndarray, np.ndarray]:
+DENSIFY = 4
+"""Sub-intervals per backbone interval for the distance queries (three in-betweens)."""
+
+
+def _densify(s: np.ndarray, P: np.ndarray, factor: int = DENSIFY
+             ) -> tuple[np.ndarray, np.ndarray]:
     """Backbone samples with ``factor - 1`` linear in-betweens per interval."""
     if len(s) < 2 or factor <= 1:
         return s, P
@@ -215,3 +137,20 @@ def clearance(shape, obstacles: Sequence[Obstacle]) -> tuple[float, float, np.nd
         if d[j] < best[0]:
             best = (float(d[j]), float(s[j]), P[j].copy())
     return best
+
+
+def barrier_points(shape, obstacles: Sequence[Obstacle], count: int) -> list[float]:
+    """Arc lengths (m) of up to ``count`` local minima of the signed backbone-obstacle
+    distance along the densified backbone (the base point ``s = 0`` excluded), closest
+    first."""
+    if not obstacles:
+        return []
+    s, P = _densify(np.asarray(shape.s), np.asarray(shape.positions))
+    keep = s > 0.0
+    s, P = s[keep], P[keep]
+    d = np.min(np.vstack([o.distance(P) for o in obstacles]), axis=0)
+    left = np.r_[np.inf, d[:-1]]
+    right = np.r_[d[1:], np.inf]
+    local = [int(j) for j in np.flatnonzero((d <= left) & (d <= right))
+             if j == 0 or d[j - 1] != d[j]]
+    return [float(s[j]) for j in sorted(local, key=lambda j: d[j])[:count]]
