@@ -1,4 +1,5 @@
-"""Compose a task stack in Python and write the control loop by hand: RR against TSGP.
+"""Compose a task stack in Python and write the control loop by hand: RR against TSGP (and
+the same stack as a QP with every installed backend).
 
 Scenario 1 of the paper without a task file: the tip goes round a 30 mm square, one
 controller iteration of dt = 0.5 s per point; TSGP climbs the joint-limit weighted tip VMI in
@@ -16,11 +17,12 @@ the null space of the tracking rows. The loop is the paper's (Section V)::
 from __future__ import annotations
 
 import numpy as np
+import qpsolvers
 
 import ctrqp
 from ctrqp import manipulability as mu
 from ctrqp.scene import Trajectory
-from ctrqp.solvers import RR, TSGP, Solver
+from ctrqp.solvers import QP, RR, TSGP, Solver
 from ctrqp.tasks import JointLimits, Manipulability, Task, TipPosition
 from ctrqp.weights import joint_limit_weights
 
@@ -57,8 +59,10 @@ def main(argv=None) -> dict:
                               Manipulability("vmi", weighted=True, gain=20.0, adaptive=2.0)]
     results = {"rr": run(robot, q0, square, RR(), rr_stack),
                "tsgp": run(robot, q0, square, TSGP(), tsgp_stack)}
+    for backend in qpsolvers.available_solvers:  # the same stack as a QP, every backend
+        results[f"qp:{backend}"] = run(robot, q0, square, QP(backend), tsgp_stack)
     for name, rec in results.items():
-        print(f"{name:5s} max error {rec['position_error'].max() * 1e3:7.3f} mm   weighted "
+        print(f"{name:12s} max error {rec['position_error'].max() * 1e3:7.3f} mm   weighted "
               f"VMI min {rec['vmi_weighted'].min():.2e} mean {rec['vmi_weighted'].mean():.2e}")
     return results
 

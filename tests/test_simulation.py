@@ -300,6 +300,9 @@ def test_examples_run(script, capsys):
         rr, tsgp = results["rr"], results["tsgp"]
         assert tsgp["position_error"].max() < rr["position_error"].max()
         assert tsgp["vmi_weighted"].mean() > rr["vmi_weighted"].mean()
-    else:
-        qp = next(r for k, r in results.items() if k.startswith("qp"))
-        assert qp["stopped"] is None and qp["steps"] == 20
+    else:  # every QP backend and TSGP reach every target, inside the limits
+        for name, rec in results.items():
+            if name != "rr":
+                assert np.all(rec["errors"] <= 1e-4), name
+            assert np.all(rec["gamma"] >= 0.01), name
+        assert "qp:" in out and "reached 20/20" in out
