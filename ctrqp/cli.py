@@ -196,11 +196,15 @@ def _bench_scenarios(args, kwargs: dict) -> int:
     return 0
 
 
-def _bench_table(args, what: str, kwargs: dict) -> int:
+def _bench_qp(args, kwargs: dict) -> int:
     from ctrqp.bench import qp
 
     data = qp.bench_qp(quiet=args.quiet, **kwargs)
+    data["levels"] = qp.bench_levels(**kwargs)
     _print(args.quiet, qp.table(data))
+    _print(args.quiet, f"solver call with soft rows / priorities ({data['levels']['backend']}, "
+                       "same configurations, median ms): " + ", ".join(
+                           f"{k} {v:.3f}" for k, v in data["levels"]["median_ms"].items()))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(to_jsonable(data), indent=1))
@@ -235,7 +239,7 @@ def _cmd_bench(args) -> int:
     if args.what == "endurance":
         return _bench_endurance(args)
     if args.what == "qp":
-        return _bench_table(args, "qp", kwargs)
+        return _bench_qp(args, kwargs)
     if args.what in ("fk", "hessian"):
         from ctrqp import bench
 

@@ -157,3 +157,46 @@ def table(result: dict) -> str:
         lines.append(f"{name:<10}{r['failures_on_feasible']:>7}{r['max_disagreement']:>18.2e}"
                      f"{r['max_violation']:>15.2e}{ms:>11}")
     return "\n".join(lines)
+
+
+def bench_levels(samples: int = 100, seed: int = 0, backend: str | None = None) -> dict:
+    """The cost of soft and prioritised stacks against the plain QP, interleaved on the same
+    configurations: the plain stack (hard tip rows, joint limits, weighted VMI), the same with
+    soft tip rows, and with a second level (a body point held still at level 1); median ms of
+    the solver call (problem assembly, gains, every level's QP)."""
+    from ctrqp.tasks import BodyVelocity
+
+    robot = paper_robot()
+    rng = np.random.default_rng(seed)
+    solver = QP(backend)
+    times: dict[str, list[float]] = {"plain": [], "soft": [], "two levels": []}
+    done = 0
+    while done < samples:
+        q = robot.random_q(rng, gamma_range=(0.03, 0.15))
+        try:
+            cfg = Configuration(robot, q)
+        except CtrqpError:
+            continue
+        target = cfg.tip + 1e-3 * rng.normal(size=3)
+        s = 0.5 * cfg.shape.length
+        stacks = {
+            "plain": [TipPosition(target), JointLimits(robot),
+                      Manipulability("vmi", gain=2.0, adaptive=True, weighted=True)],
+            "soft": [TipPosition(target, soft=True, cost=10.0), JointLimits(robot),
+                     Manipulability("vmi", gain=2.0, adaptive=True, weighted=True)],
+            "two levels": [TipPosition(target), JointLimits(robot),
+                           BodyVelocity(s, [0.0, 0.0, 0.0], priority=1),
+                           Manipulability("vmi", gain=2.0, adaptive=True, weighted=True)],
+        }
+        for stack in stacks.values():  # the kinematics once per configuration, untimed
+            stack_kinematics(cfg, stack)
+        try:
+            for name, stack in stacks.items():
+                t0 = time.perf_counter()
+                solver.solve(cfg, stack, DT)
+                times[name].append(time.perf_counter() - t0)
+        except CtrqpError:
+            continue
+        done += 1
+    return {"samples": samples, "seed": seed, "backend": solver.name,
+            "median_ms": {k: 1e3 * float(np.median(v)) for k, v in times.items()}}
