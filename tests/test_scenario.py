@@ -318,3 +318,47 @@ def test_cuboid_cloud_and_signed_distance():
                                [0.2, math.hypot(0.1, 0.1)])
     with pytest.raises(ValueError):
         Cuboid([0, 0, 0], [0.01, -0.01, 0.01])
+
+
+STRICT = [
+    (("tasks", 1, "hard"), "false", ["tasks[1].hard", "true or false", "'false'"]),
+    (("tasks", 0, "gain"), "1.0", ["tasks[0].gain", "must be a number"]),
+    (("tasks", 0, "gain"), True, ["tasks[0].gain", "must be a number", "True"]),
+    (("tasks", 2, "weighted"), 1, ["tasks[2].weighted", "true or false"]),
+    (("tasks", 2, "kind"), "vmii", ["tasks[2].kind", "one of 'vmi'"]),
+    (("tasks", 2, "gian"), 1.0, ["tasks[2].gian", "unknown option", "did you mean 'gain'"]),
+    (("controllers", 0, "damp"), 0.1, ["controllers[0].damp", "allowed: limits"]),
+    (("controllers", 0, "limits"), "no", ["controllers[0].limits", "true or false"]),
+    (("dtt",), 0.5, ["dtt: unknown key", "did you mean 'dt'"]),
+    (("trajectory", "sied"), 0.5, ["trajectory.sied", "did you mean 'side'"]),
+    (("trajectory", "side"), 1.0, ["trajectory: point", "out of reach", "0.5 m"]),
+]
+
+
+@pytest.mark.parametrize(("where", "value", "words"), STRICT,
+                         ids=[".".join(map(str, w)) + "=" + repr(v) for w, v, _ in STRICT])
+def test_task_files_are_strict(where, value, words):
+    import copy
+    import tomllib
+
+    data = copy.deepcopy(tomllib.loads((TASKS / "square.toml").read_text()))
+    node = data
+    for key in where[:-1]:
+        node = node[key]
+    node[where[-1]] = value
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(data, source="square.toml")
+    msg = str(info.value)
+    assert msg.startswith("square.toml: ")
+    for w in words:
+        assert w in msg, (w, msg)
+
+
+def test_a_start_inside_an_obstacle_is_named():
+    data = minimal()
+    scn = parse_scenario(minimal())
+    inside = scn.robot.solve(scn.q0).positions[len(scn.robot.solve(scn.q0).s) // 2]
+    data["obstacles"] = [{"type": "sphere", "center": inside.tolist(), "radius": 0.002}]
+    with pytest.raises(ScenarioError, match=r"obstacles\[0\]: the start configuration's "
+                                            r"backbone is inside"):
+        parse_scenario(data, source="inside.toml")

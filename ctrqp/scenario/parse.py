@@ -14,6 +14,7 @@ from ctrqp.errors import CtrqpError, ScenarioError
 from ctrqp.indices import INDICES
 from ctrqp.robot import PRESETS, Robot, Tube, preset
 from ctrqp.scenario.model import ControllerSpec, Scenario, TaskSpec
+from ctrqp.scenario.options import typed_options
 from ctrqp.scenario.table import Table, list_of_tables
 from ctrqp.scene import Capsule, Cuboid, Obstacle, PointCloud, Sphere, Trajectory, clearance
 from ctrqp.solvers import SOLVERS, parse_spec
@@ -282,8 +283,7 @@ def _parse_controllers(top: Table, source: str) -> tuple[ControllerSpec, ...]:
         if not re.fullmatch(r"[A-Za-z0-9_.:+-]+", name):
             raise t.error("name", f"must be letters, digits, '_', '-', '.', ':' or '+', got "
                                   f"{name!r}")
-        options = dict(t.data)
-        t.data.clear()
+        options = typed_options(t, SOLVERS[kind], {"solver"}, f"{kind} controller")
         if any(c.name == name for c in out):
             raise t.error("name", f"{name!r} is listed twice (give one a distinct name)")
         spec_obj = ControllerSpec(name=name, kind=kind, backend=backend, options=options)
@@ -334,20 +334,8 @@ def _task_controllers(t: Table, known: set[str]) -> tuple[str, ...] | None:
 
 
 def _task_options(t: Table, ttype: str, cls) -> dict:
-    """The task table's keys as constructor options (the scenario's inputs refused)."""
-    params = inspect.signature(cls.__init__).parameters
-    reserved = {"self", "robot", *cls.file_inputs}
-    allowed = sorted(p for p, v in params.items() if p not in reserved
-                     and v.kind not in (v.VAR_POSITIONAL, v.VAR_KEYWORD))
-    options = {}
-    for k in list(t.data):
-        if k in reserved:
-            raise t.error(k, f"is set by the scenario for a {ttype} task; remove it")
-        if k not in allowed:
-            raise t.error(k, f"unknown option of a {ttype} task (allowed: "
-                             f"{', '.join([*allowed, 'controllers'])})")
-        options[k] = t.raw(k)
-    return options
+    """The task table's keys as typed constructor options (the scenario's inputs refused)."""
+    return typed_options(t, cls, {"robot", *cls.file_inputs}, f"{ttype} task")
 
 
 def _default_name(cls, ttype: str, options: dict) -> str:

@@ -3,6 +3,7 @@ the key in every error, and refuse leftover keys."""
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -11,7 +12,13 @@ import numpy as np
 
 from ctrqp.errors import ScenarioError
 
-__all__ = ["Table", "list_of_tables"]
+__all__ = ["Table", "close_match", "list_of_tables"]
+
+
+def close_match(name: str, allowed: list[str]) -> str:
+    """``"; did you mean 'x'?"`` for the closest allowed name, or ``""``."""
+    match = difflib.get_close_matches(name, allowed, n=1, cutoff=0.6)
+    return f"; did you mean {match[0]!r}?" if match else ""
 
 
 class Table:
@@ -24,6 +31,7 @@ class Table:
             raise ScenarioError(f"{source}: {path or 'file'}: must be a table, got "
                                 f"{type(data).__name__}")
         self.data = dict(data)
+        self.asked: list[str] = []
 
     def key(self, name: str) -> str:
         return f"{self.path}.{name}" if self.path else name
@@ -33,9 +41,11 @@ class Table:
         return ScenarioError(f"{self.source}: {where}: {reason}")
 
     def has(self, name: str) -> bool:
+        self.asked.append(name)
         return name in self.data
 
     def raw(self, name: str, default: Any = ...) -> Any:
+        self.asked.append(name)
         if name not in self.data:
             if default is ...:
                 raise self.error(name, "missing (required)")
@@ -44,6 +54,7 @@ class Table:
 
     def _given(self, name: str, default: Any) -> tuple[bool, Any]:
         """``(True, value)`` when the key is present (popped), ``(False, default)`` else."""
+        self.asked.append(name)
         if name in self.data:
             return True, self.data.pop(name)
         if default is ...:
@@ -133,10 +144,13 @@ class Table:
         return arr
 
     def done(self) -> None:
+        """Refuse the keys nobody asked for, naming the allowed ones and a close match."""
         if self.data:
-            keys = sorted(self.data)
-            raise self.error(keys[0], f"unknown key (allowed here: see ctrqp.scenario); "
-                                      f"unknown: {', '.join(self.key(k) for k in keys)}")
+            key = sorted(self.data)[0]
+            allowed = sorted(set(self.asked))
+            raise self.error(key, f"unknown key (allowed in "
+                                  f"{'[' + self.path + ']' if self.path else 'the file'}: "
+                                  f"{', '.join(allowed)}){close_match(key, allowed)}")
 
 
 def _unit(unit: str) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ctrqp.errors import TaskDefinitionError
 from ctrqp.tasks.base import Equality, Task, check_positive, check_vector
@@ -21,7 +22,8 @@ class BodyVelocity(Task):
 
     type_name = "body_velocity"
 
-    def __init__(self, s: float, velocity=None, *, angular=None, soft: bool = False,
+    def __init__(self, s: float, velocity: ArrayLike | None = None, *,
+                 angular: ArrayLike | None = None, soft: bool = False,
                  cost: float = 1.0, priority: int = 0, name: str = "body") -> None:
         super().__init__(name=name, soft=soft, cost=cost, priority=priority)
         self.s = check_positive(s, "BodyVelocity arc length s")

@@ -60,7 +60,7 @@ class JointLimits(Task):
     type_name = "joint_limits"
     file_inputs = ("robot",)
 
-    def __init__(self, robot, *, adaptive: bool = True, hard: bool = True,
+    def __init__(self, robot: RobotDescription, *, adaptive: bool = True, hard: bool = True,
                  margin: float = JOINT_MARGIN, gain: float = 1.0, ordering: bool | None = None,
                  name: str = "joint_limits") -> None:
         super().__init__(name=name)

@@ -9,8 +9,10 @@ oriented compliance, scenario 3). ``adaptive`` switches to the rule of
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ctrqp import manipulability as mi
 from ctrqp.errors import ConfigurationError, TaskDefinitionError
@@ -70,11 +72,15 @@ class Manipulability(Task):
 
     needs_hessians = True
 
-    def __init__(self, kind: str = "vmi", *, gain: float = 1.0, adaptive=None,
+    def __init__(self, kind: Literal["vmi", "oriented_vmi", "body_vmi", "cmi", "compliance"]
+                 = "vmi", *, gain: float = 1.0,
+                 adaptive: bool | float | AdaptiveGain | None = None,
                  weighted: bool = False, weight_derivative: bool = True,
-                 jacobian: str = "position", direction=None,
+                 jacobian: Literal["position", "spatial"] = "position",
+                 direction: ArrayLike | None = None,
                  obstacle: ObstacleAvoidance | None = None, active_only: bool = True,
-                 points=None, directions=None, weights=None, name: str | None = None) -> None:
+                 points: ArrayLike | None = None, directions: ArrayLike | None = None,
+                 weights: ArrayLike | None = None, name: str | None = None) -> None:
         if kind not in KINDS:
             raise TaskDefinitionError(f"Manipulability kind must be one of {KINDS}, got "
                                       f"{kind!r}")

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ctrqp.errors import SceneError, TaskDefinitionError
 from ctrqp.scene.queries import CloudQuery, Contact, barrier_points, clearance, merged_cloud
@@ -68,7 +70,9 @@ class ObstacleAvoidance(Task):
     type_name = "obstacle_avoidance"
     file_inputs = ("obstacles",)
 
-    def __init__(self, obstacles, *, threshold: float, speed: float, mode: str = "equality",
+    def __init__(self, obstacles: Obstacle | Sequence[Obstacle] | ArrayLike, *,
+                 threshold: float, speed: float,
+                 mode: Literal["equality", "barrier", "inequality", "both"] = "equality",
                  safety_distance: float = 0.0, approach_gain: float = 1.0, count: int = 1,
                  soft: bool = False, cost: float = 1.0, priority: int = 0,
                  name: str = "obstacle") -> None:

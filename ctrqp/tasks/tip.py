@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from ctrqp.errors import TaskDefinitionError
@@ -31,7 +32,8 @@ class TipPosition(Task):
     file_inputs = ("target",)
     tracks_trajectory = True
 
-    def __init__(self, target=None, *, gain: float = 1.0, orientation=None,
+    def __init__(self, target: ArrayLike | None = None, *, gain: float = 1.0,
+                 orientation: ArrayLike | None = None,
                  orientation_gain: float | None = None, soft: bool = False, cost: float = 1.0,
                  priority: int = 0, name: str = "tip") -> None:
         super().__init__(name=name, soft=soft, cost=cost, priority=priority)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ctrqp.errors import ConfigurationError, TaskDefinitionError
 from ctrqp.tasks.base import Inequality, Task, check_positive
@@ -21,7 +22,7 @@ class VelocityLimits(Task):
     type_name = "velocity_limits"
 
     def __init__(self, *, rotation: float | None = None, translation: float | None = None,
-                 limits=None, name: str = "velocity_limits") -> None:
+                 limits: ArrayLike | None = None, name: str = "velocity_limits") -> None:
         super().__init__(name=name)
         if limits is not None:
             if rotation is not None or translation is not None:
