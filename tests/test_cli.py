@@ -28,6 +28,13 @@ def test_info(capsys):
     assert "solved shape" in out and "tip" in out and "residual" in out
 
 
+def test_info_quiet_keeps_the_solved_shape(capsys):
+    assert main(["info", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("solved shape") and "tube" not in out.splitlines()[0]
+    assert "warm solve from a neighbour one control step away" in out
+
+
 def test_info_with_a_load(capsys):
     assert main(["info", "--gamma", "0.05", "0.05", "0.05", "--force", "0", "0", "-0.1"]) == 0
     assert "tip force = [0.0, 0.0, -0.1] N" in capsys.readouterr().out
@@ -59,7 +66,8 @@ def test_compare_writes_json_figure_and_recording(tmp_path, capsys):
 
 
 def test_compare_prints_a_table(capsys):
-    assert main(["compare", str(TASKS / "load.toml"), "--controllers", "rr,tsgp"]) == 0
+    assert main(["compare", str(TASKS / "load.toml"), "--controllers", "rr,tsgp",
+                 "--progress"]) == 0
     captured = capsys.readouterr()
     lines = captured.out.splitlines()
     assert lines[0].startswith("load (")
@@ -71,6 +79,12 @@ def test_compare_prints_a_table(capsys):
     assert rows == ["rr", "tsgp"]
     assert "20/20" in lines[4]
     assert "load/rr" in captured.err  # progress bars go to stderr
+
+
+def test_no_progress_bars_when_stderr_is_not_a_terminal(capsys):
+    assert main(["run", str(TASKS / "load.toml"), "--controller", "rr"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == "" and "20/20" in captured.out  # the plain summary
 
 
 def test_run_one_controller(tmp_path, capsys):
@@ -170,9 +184,112 @@ def test_bench_rejects_bad_sample_counts(capsys):
     assert "positive integer" in capsys.readouterr().err
 
 
-def test_console_entry_point():
-    out = subprocess.run([sys.executable, "-m", "ctrqp.cli", "--help"], capture_output=True,
+@pytest.mark.parametrize("module", ["ctrqp", "ctrqp.cli"])
+def test_console_entry_point(module):
+    out = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True,
                          text=True, timeout=300, cwd=ROOT)
     assert out.returncode == 0
     for cmd in ("info", "run", "compare", "bench"):
         assert cmd in out.stdout
+
+
+def test_version(capsys):
+    from ctrqp.version import __version__
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"ctrqp {__version__}"
+
+
+def _one_line_usage_error(argv, capsys, *texts):
+    """``argv`` fails with exit status 2, one line on stderr containing ``texts``, and no
+    work done (nothing on stdout)."""
+    try:
+        rc = main(argv)
+    except SystemExit as exc:  # parse errors leave through argparse
+        rc = exc.code
+    captured = capsys.readouterr()
+    assert rc == 2, captured
+    assert captured.out == ""
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ctrqp: error: "), captured.err
+    for text in texts:
+        assert text in lines[0], (text, lines[0])
+
+
+def test_user_errors_are_one_line_before_any_work(tmp_path, capsys):
+    square = str(TASKS / "square.toml")
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    cases = [
+        (["run", square, "--plot", str(tmp_path / "x.xyz")], "--plot", "'.xyz'", ".png"),
+        (["run", square, "--rrd", str(tmp_path / "x.rec")], "--rrd", ".rrd"),
+        (["run", square, "--rrd", str(a_file / "x.rrd")], "not a folder"),
+        (["compare", square, "--json", str(tmp_path)], "--json", "is a folder"),
+        (["compare", square, "--controllers", "tsgp,foo"], "--controllers", "'foo'", "tsgp"),
+        (["run", square, "--controller", "qp:foo"], "--controller", "'foo'", "installed"),
+        (["bench", "fk", "--subset", "3"], "--subset"),
+        (["bench", "step", "--samples", "0"], "positive integer"),
+        (["bench"], "BENCHMARK"),
+        (["frob"], "'frob'", "info"),
+        (["info", "--gamma", "0.5", "0.05", "0.05"], "gamma_1", "0.5"),
+        (["info", "--gamma", "0.05", "0.05"], "--gamma", "3 values"),
+    ]
+    for argv, *texts in cases:
+        _one_line_usage_error([*argv, "--quiet"] if argv[0] != "frob" else argv, capsys,
+                              *texts)
+
+
+def test_every_flag_has_help():
+    import argparse
+
+    from ctrqp.cli import build_parser
+
+    def parsers(p):
+        yield p
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    yield from parsers(sub)
+
+    for p in parsers(build_parser()):
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                continue
+            assert action.help, (p.prog, action.dest)
+    for p in parsers(build_parser()):
+        dests = {a.dest for a in p._actions}
+        if p.prog.count(" ") and not dests & {"command", "what"}:
+            assert {"quiet", "progress"} <= dests, p.prog
+
+
+WARM_UP_COVERS = """
+import importlib, pkgutil, sys
+from numba.core.registry import CPUDispatcher
+import ctrqp
+from ctrqp.cli.common import warm_up
+from ctrqp.scenario import load_scenario
+
+modules = [importlib.import_module(m.name) for m in pkgutil.walk_packages(ctrqp.__path__,
+           "ctrqp.") if m.name.startswith(("ctrqp.mechanics", "ctrqp.derivatives"))]
+def signatures():
+    return {f"{m.__name__}.{k}": len(v.signatures) for m in modules
+            for k, v in vars(m).items() if isinstance(v, CPUDispatcher)}
+warm_up()
+before = signatures()
+for name in ("square", "obstacle", "load"):
+    scn = load_scenario(f"tasks/{name}.toml")
+    scn.compare()
+after = signatures()
+print(sorted(k for k in after if after[k] != before[k]))
+"""
+
+
+@pytest.mark.slow
+def test_warm_up_compiles_every_kernel_a_run_uses():
+    """Timings and ETAs exclude compilation: after the CLI's warm-up, running the shipped
+    scenarios with every controller compiles nothing new (a fresh process)."""
+    out = subprocess.run([sys.executable, "-c", WARM_UP_COVERS], capture_output=True,
+                         text=True, timeout=900, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "[]"

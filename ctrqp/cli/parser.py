@@ -1,0 +1,181 @@
+"""The argument parser: every flag with help text, every parse error on one line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import NoReturn
+
+from ctrqp.cli import benchmarks, commands
+from ctrqp.robot import PRESETS
+from ctrqp.version import __version__
+
+__all__ = ["build_parser"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``ctrqp: error: ...`` and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        where = self.prog.removeprefix("ctrqp").strip()
+        prefix = f"{where}: " if where else ""
+        print(f"ctrqp: error: {prefix}{' '.join(message.split())} (see {self.prog} --help)",
+              file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _int_at_least(minimum: int):
+    """argparse type: an integer >= ``minimum``."""
+    what = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return value
+
+    parse.__name__ = what  # argparse names the type in its messages
+    return parse
+
+
+POSITIVE = _int_at_least(1)
+NON_NEGATIVE = _int_at_least(0)
+
+
+def _common(sp: argparse.ArgumentParser) -> None:
+    """``--quiet`` and ``--progress``, on every command."""
+    sp.add_argument("--quiet", action="store_true",
+                    help="print nothing but errors (and info's solved shape)")
+    sp.add_argument("--progress", action="store_true",
+                    help="show progress bars even when stderr is not a terminal")
+
+
+def _info(sub) -> None:
+    info = sub.add_parser("info", help="a preset robot's tubes and one solved shape",
+                          description="A preset robot's tubes and one solved shape, with the "
+                                      "time of a cold and of a warm-started solve.")
+    info.add_argument("--preset", choices=tuple(PRESETS), default="paper",
+                      help="the robot (default: the paper's three tubes)")
+    info.add_argument("--alpha-deg", nargs="+", type=float, default=None, metavar="A",
+                      help="base rotations, one per tube (degrees; default 0 each)")
+    info.add_argument("--gamma", nargs="+", type=float, default=None, metavar="G",
+                      help="exposed lengths, one per tube, innermost first (m; default "
+                           "0.06 each)")
+    info.add_argument("--force", nargs=3, type=float, default=[0.0, 0.0, 0.0],
+                      metavar=("FX", "FY", "FZ"), help="tip force (N, world frame; "
+                                                       "default 0 0 0)")
+    _common(info)
+    info.set_defaults(func=commands.cmd_info)
+
+
+def _outputs(sp, json_help: str) -> None:
+    sp.add_argument("file", help="task file (TOML), e.g. tasks/square.toml")
+    sp.add_argument("--rrd", metavar="PATH", help="write a rerun recording (.rrd)")
+    sp.add_argument("--plot", metavar="PATH", help="write a figure (.png, .pdf, .svg, ...)")
+    sp.add_argument("--json", metavar="PATH", help=json_help)
+    _common(sp)
+
+
+def _simulations(sub) -> None:
+    run = sub.add_parser("run", help="simulate one controller on a task file",
+                         description="Simulate one controller on a task file; print its "
+                                     "metrics, optionally write JSON, a figure, a recording.")
+    _outputs(run, "write the recorded run (arrays and metrics) as JSON")
+    run.add_argument("--controller", default=None, metavar="NAME",
+                     help="a controller the file lists (by name), or tsgp, rr, dls, qp, "
+                          "qp:<backend> (default: the file's TSGP)")
+    run.set_defaults(func=commands.cmd_run)
+
+    cmp_ = sub.add_parser("compare", help="run every controller of a task file and compare",
+                          description="Run the controllers of a task file on the same "
+                                      "trajectory and print one table.")
+    _outputs(cmp_, "write {controller: metrics} as JSON")
+    cmp_.add_argument("--controllers", metavar="LIST", default=None,
+                      help="comma-separated controllers (names the file lists, or tsgp, rr, "
+                           "dls, qp, qp:<backend>; default: all the file lists)")
+    cmp_.set_defaults(func=commands.cmd_compare)
+
+
+def _sampled(sp, samples: int, what: str) -> None:
+    sp.add_argument("--samples", type=POSITIVE, default=None, metavar="N",
+                    help=f"{what} (default {samples})")
+    sp.add_argument("--seed", type=int, default=None, metavar="S",
+                    help="seed of the random set (default 0)")
+
+
+def _bench_json(sp) -> None:
+    sp.add_argument("--json", metavar="PATH", default=None,
+                    help="also write the full result as JSON")
+    _common(sp)
+
+
+def _bench(sub) -> None:  # long: one parser per benchmark, each flag with its help
+    bench = sub.add_parser("bench", help="benchmarks (timings and success fractions, not "
+                                         "tests)",
+                           description="Benchmarks: timings side by side with a baseline in "
+                                       "one run, success fractions of randomised cases.")
+    kinds = bench.add_subparsers(dest="what", required=True, metavar="BENCHMARK",
+                                 parser_class=_Parser)
+
+    fk = kinds.add_parser("fk", help="shape solves: cold, warm-started, with J and C")
+    _sampled(fk, 100, "random configurations")
+    fk.add_argument("--workers", type=POSITIVE, default=None, metavar="W",
+                    help="processes (default 1: timings without contention)")
+    _bench_json(fk)
+    fk.set_defaults(func=benchmarks.bench_fk)
+
+    hs = kinds.add_parser("hessian", help="the paper's Table 3: J, C, dJ, dC by derivative "
+                                          "propagation vs finite differences")
+    _sampled(hs, 1000, "random configurations")
+    hs.add_argument("--workers", type=POSITIVE, default=None, metavar="W",
+                    help="processes (default 2)")
+    hs.add_argument("--subset", type=NON_NEGATIVE, default=None, metavar="K",
+                    help="configurations that also run every Table 3 column and the error "
+                         "against the reference (default 50; 0: none)")
+    _bench_json(hs)
+    hs.set_defaults(func=benchmarks.bench_hessian)
+
+    st = kinds.add_parser("step", help="one control step per solver (TSGP, each QP backend)")
+    _sampled(st, 100, "random configurations")
+    _bench_json(st)
+    st.set_defaults(func=benchmarks.bench_step)
+
+    sc = kinds.add_parser("scenarios", help="randomised cases of the shipped task files: "
+                                            "fractions that reach their goals")
+    _sampled(sc, 40, "cases per scenario")
+    sc.add_argument("--tier", choices=("mild", "broad"), default="mild",
+                    help="how far the cases stray from the shipped files (default mild)")
+    sc.add_argument("--workers", type=POSITIVE, default=None, metavar="W",
+                    help="processes (default 2)")
+    _bench_json(sc)
+    sc.set_defaults(func=benchmarks.bench_scenarios)
+
+    en = kinds.add_parser("endurance", help="the square repeated in one run: drift, joints, "
+                                            "step time, memory")
+    en.add_argument("--loops", type=POSITIVE, default=100, metavar="N",
+                    help="how many times the square is repeated (default 100)")
+    _bench_json(en)
+    en.set_defaults(func=benchmarks.bench_endurance)
+
+    qp = kinds.add_parser("qp", help="QP backends on hard problems: failures, agreement, "
+                                     "time; cost of soft rows and priority levels")
+    _sampled(qp, 200, "random problems")
+    _bench_json(qp)
+    qp.set_defaults(func=benchmarks.bench_qp)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of :func:`ctrqp.cli.main`."""
+    p = _Parser(prog="ctrqp",
+                description="Concentric tube robots: mechanics, Hessians, manipulability-based "
+                            "redundancy resolution (TSGP, RR, DLS, QP).")
+    p.add_argument("--version", action="version", version=f"ctrqp {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                           parser_class=_Parser)
+    _info(sub)
+    _simulations(sub)
+    _bench(sub)
+    return p
