@@ -33,6 +33,10 @@ entity path                         archetype          content
                                                        guard kept (< 1: a guard event)
 ==================================  =================  ======================================
 
+The file carries a default layout (:func:`ctrqp.blueprint.default_blueprint`): a tab per
+controller (3D view; position error, indices, joint velocities over time) and, with several
+controllers, an overlay tab first.
+
 Series names are logged once, statically, with ``SeriesLines``. Undefined values (NaN, e.g.
 an oriented VMI without obstacles) are not logged. :func:`read_rrd` reads a file back with
 rerun-sdk's own reader (``rerun.chunk.RrdReader``, rerun-sdk 0.41).
@@ -48,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from ctrqp.blueprint import default_blueprint
 from ctrqp.results import named_results
 
 __all__ = [
@@ -71,6 +76,17 @@ def entity_name(controller: str) -> str:
     """The entity-path component of a controller name (``qp:osqp`` -> ``qp_osqp``)."""
     name = re.sub(r"[^A-Za-z0-9_-]", "_", str(controller))
     return name or "controller"
+
+
+def _prefixes(names: list[str]) -> list[str]:
+    """Distinct entity prefixes for controllers ``names`` (``_`` appended on a clash)."""
+    used: list[str] = []
+    for name in names:
+        prefix = entity_name(name)
+        while prefix in used:
+            prefix += "_"
+        used.append(prefix)
+    return used
 
 
 def velocity_ellipsoid(Jp: np.ndarray, scale: float = DEFAULT_ELLIPSOID_SCALE
@@ -180,14 +196,12 @@ def record(results, path: str | Path, *, obstacles=None,
             rec.send_recording_name(recording_name or items[0][1].scenario)
         except AttributeError:  # pragma: no cover - older / newer API
             pass
-    rec.save(str(path))
-    used: set[str] = set()
+    prefixes = _prefixes([name for name, _ in items])
+    has_obstacles = any(r.has_obstacles for _, r in items)
+    rec.save(str(path), default_blueprint=default_blueprint(prefixes,
+                                                            has_obstacles=has_obstacles))
     try:
-        for name, result in items:
-            prefix = entity_name(name)
-            while prefix in used:
-                prefix += "_"
-            used.add(prefix)
+        for prefix, (_, result) in zip(prefixes, items, strict=True):
             log_result(rec, result, obstacles=obstacles, ellipsoid_scale=ellipsoid_scale,
                        prefix=prefix)
         rec.flush()

@@ -2,8 +2,8 @@
 
 Data flows one way: description -> mechanics -> derivatives -> robot / configuration ->
 manipulability, weights, scene -> tasks -> solvers -> indices -> results -> recorder ->
-control -> scenario -> logging / plotting -> bench -> cli. A module may import only from its
-own package or from lower layers -- also inside functions.
+control -> scenario -> blueprint -> logging / plotting -> bench -> cli. A module may import
+only from its own package or from lower layers -- also inside functions.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ LAYERS = [
     ["control"],
     ["simulation"],
     ["scenario"],
+    ["blueprint"],
     ["logging", "plotting"],
     ["bench"],
     ["cli"],

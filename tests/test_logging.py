@@ -175,3 +175,51 @@ def test_rerun_cli_verifies_the_file(tmp_path):
     out = subprocess.run([_rerun_cli(), "rrd", "verify", str(path)], capture_output=True,
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr
+
+
+def test_the_recording_carries_a_default_layout(tmp_path):
+    """Opening the file shows a ready layout: an overlay tab, then one tab per controller
+    with its 3D view and the time series of errors, indices and joint velocities."""
+    from ctrqp.blueprint import read_blueprint
+    from ctrqp.logging import read_rrd, record
+
+    cloud = np.random.default_rng(1).normal(size=(20, 3)) * 1e-3
+    runs = {"rr": synthetic("rr"), "qp:osqp": synthetic("qp:osqp", seed=1)}
+    path = record(runs, tmp_path / "two.rrd", obstacles=cloud)
+    views = read_blueprint(path)
+    tabs = list(dict.fromkeys(v.tab for v in views))
+    assert tabs == ["all controllers", "rr", "qp_osqp"]
+    overlay = [v for v in views if v.tab == "all controllers"]
+    assert [v.kind for v in overlay] == ["3D", "time series", "time series"]
+    assert set(overlay[0].contents) == {"/rr/world/**", "/qp_osqp/world/**"}
+    for c in ("rr", "qp_osqp"):
+        mine = {v.name: v for v in views if v.tab == c}
+        assert set(mine) == {f"{c}: 3D", f"{c}: position error and clearance (m)",
+                             f"{c}: indices", f"{c}: joint velocities (rad/s, m/s)"}
+        assert mine[f"{c}: 3D"].kind == "3D" and mine[f"{c}: 3D"].origin == f"/{c}/world"
+        assert mine[f"{c}: joint velocities (rad/s, m/s)"].origin == f"/{c}/joints/velocity"
+    # every entity a view points at exists in the recording
+    data = read_rrd(path)
+    for v in views:
+        for query in v.contents:
+            if query.startswith("/") and not query.endswith("**"):
+                assert query in data, query
+        if v.origin != "/":
+            assert any(e.startswith(v.origin) for e in data), v.origin
+    single = read_blueprint(record({"tsgp": synthetic(obstacles=False)}, tmp_path / "1.rrd"))
+    assert {v.tab for v in single} == {"tsgp"} and len(single) == 4
+    assert "tsgp: position error (m)" in {v.name for v in single}
+
+
+def test_a_file_without_a_layout_is_named(tmp_path):
+    import rerun as rr
+
+    from ctrqp.blueprint import read_blueprint
+
+    rec = rr.RecordingStream("bare")
+    rec.save(str(tmp_path / "bare.rrd"))
+    rec.log("x", rr.Scalars(1.0))
+    rec.flush()
+    rec.disconnect()
+    with pytest.raises(ValueError, match="no blueprint"):
+        read_blueprint(tmp_path / "bare.rrd")
