@@ -27,16 +27,31 @@ class ConvergenceError(CtrqpError, RuntimeError):
     Attributes
     ----------
     residual:
-        The scaled boundary residual (1/m) of the best iterate found, or ``inf``.
+        The smallest finite scaled boundary residual (1/m) reached under the full load, or
+        ``inf`` when no iterate stayed finite.
+    starts:
+        How many initial guesses the search tried under the full load.
     q, wrench:
         The inputs of the failed solve.
     """
 
-    def __init__(self, message: str, *, residual: float = float("inf"), q=None, wrench=None):
+    def __init__(self, message: str, *, residual: float = float("inf"), starts: int = 0,
+                 q=None, wrench=None):
         super().__init__(message)
         self.residual = float(residual)
+        self.starts = int(starts)
         self.q = None if q is None else np.array(q, dtype=float)
         self.wrench = None if wrench is None else np.array(wrench, dtype=float)
+
+
+class CtrqpWarning(Warning):
+    """Base class of every ctrqp warning."""
+
+
+class UnstableEquilibriumWarning(CtrqpWarning, UserWarning):
+    """A solved equilibrium is elastically unstable: its second variation has negative
+    eigenvalues (:attr:`ctrqp.mechanics.Shape.stable` is ``False``), so the robot would snap
+    away from it under the slightest disturbance."""
 
 
 class TaskDefinitionError(CtrqpError, ValueError):

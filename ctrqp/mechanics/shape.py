@@ -9,6 +9,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from ctrqp.description import RobotDescription
+    from ctrqp.mechanics.stability import Stability
 
 
 @dataclass(frozen=True)
@@ -39,7 +40,11 @@ class Shape:
         guess after a chord solve (:attr:`bc_jacobian` is always exact).
     method:
         How the solve converged: ``"chord"``, ``"newton"``, ``"continuation"``,
-        ``"restarts"`` or ``"scipy-root"`` (see :mod:`ctrqp.mechanics.shooting`).
+        ``"restarts"``, ``"scipy-root"`` or ``"snap-through"`` (see
+        :mod:`ctrqp.mechanics.shooting`).
+
+    The elastic stability (:attr:`stability`, :attr:`stable`, :attr:`jacobi_test`) is computed
+    on first use and cached.
     """
 
     robot: RobotDescription
@@ -58,6 +63,7 @@ class Shape:
     chord_matrix: np.ndarray
     method: str
     _bc: list = field(default_factory=list, repr=False, compare=False)
+    _jacobi: list = field(default_factory=list, repr=False, compare=False)
 
     @property
     def bc_jacobian(self) -> np.ndarray:
@@ -78,6 +84,29 @@ class Shape:
         """2-norm condition number of ``B_u``: large values mean the solution is close to a
         bifurcation (elastic instability / snapping), where equilibria merge."""
         return float(np.linalg.cond(self.bc_jacobian))
+
+    @property
+    def jacobi_test(self) -> Stability:
+        """The conjugate-point test of this equilibrium
+        (:func:`ctrqp.mechanics.stability.elastic_stability`): measure, index, determinant."""
+        if not self._jacobi:
+            from ctrqp.mechanics.stability import elastic_stability
+
+            self._jacobi.append(elastic_stability(self))
+        return self._jacobi[0]
+
+    @property
+    def stability(self) -> float:
+        """Elastic stability measure: ``det(B_u) (sum E I)^2`` on a stable equilibrium (1 for
+        straight torsion-free tubes), ``-|det(B_u)| (sum E I)^2`` on an unstable one; it is
+        zero exactly where equilibria bifurcate (see :mod:`ctrqp.mechanics.stability`)."""
+        return float(self.jacobi_test.value)
+
+    @property
+    def stable(self) -> bool:
+        """Whether the equilibrium is elastically stable: no conjugate point along the arc
+        length (a positive definite second variation of the energy)."""
+        return self.jacobi_test.stable
 
     @property
     def tip(self) -> np.ndarray:

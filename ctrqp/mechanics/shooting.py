@@ -16,20 +16,35 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
    near elastic instabilities Newton from zero can stall, and under load the branch
    followed from the unloaded shape can end at a fold (snap-through) before the full load
    while another equilibrium exists;
-4. SciPy ``root(method="hybr")`` with the exact Jacobian.
+4. SciPy ``root(method="hybr")`` with the exact Jacobian;
+5. under load, continuation through folds (snap-through): where the load continuation of
+   stage 2 stalls at a fold of its branch (a singular ``B_u``), Newton restarts slightly
+   beyond it from the fold state displaced along the critical mode (the singular vector of
+   ``B_u``; first in the direction the state was moving, amplitudes
+   :data:`SNAP_TORSION`), preferring a stable landing, and the continuation goes on from
+   there, up to :data:`MAX_SNAPS` folds. This is the equilibrium that the robot reaches when
+   the load is applied slowly; it runs only where stages 0-4 fail, so every equilibrium they
+   find is unchanged.
 
-If none converges, :class:`~ctrqp.errors.ConvergenceError` carries the best residual. A NaN
-residual is never taken as converged.
+If none converges, :class:`~ctrqp.errors.ConvergenceError` carries the smallest finite residual
+reached under the full load and the number of starts tried. A NaN residual is never taken as
+converged. A solved equilibrium that is elastically unstable (:attr:`Shape.stable`) raises an
+:class:`~ctrqp.errors.UnstableEquilibriumWarning`.
+
+:func:`find_equilibria` runs every start of a deterministic multi-start and returns each
+distinct equilibrium found, stable ones first.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+import warnings
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import scipy.optimize
 
-from ctrqp.errors import ConfigurationError, ConvergenceError
+from ctrqp.errors import ConfigurationError, ConvergenceError, UnstableEquilibriumWarning
 from ctrqp.mechanics import core
 from ctrqp.mechanics.shape import Shape
 
@@ -79,6 +94,30 @@ def _newton(robot, q, w, yu, max_iter=MAX_ITER, max_halvings=20):
         return None
 
 
+def _converged(res) -> bool:
+    return res is not None and bool(res[6])
+
+
+class _Search:
+    """Bookkeeping of one solve: starts tried and the best finite residual under the full
+    load (for :class:`ConvergenceError`)."""
+
+    def __init__(self) -> None:
+        self.starts = 0
+        self.best = math.inf
+
+    def record(self, res):
+        """Note a full-load result (``None`` allowed); returns it."""
+        if res is not None and res[1] < self.best:  # never inf or NaN
+            self.best = float(res[1])
+        return res
+
+    def newton(self, robot, q, w, yu, max_iter=MAX_ITER, max_halvings=20):
+        """Newton under the full load from a fresh start."""
+        self.starts += 1
+        return self.record(_newton(robot, q, w, yu, max_iter, max_halvings))
+
+
 def _equilibrium_guess(robot, q, w, yu, tip):
     """Predict ``y_u(0)`` under load ``w`` from global equilibrium of the robot with tip ``tip``.
 
@@ -112,36 +151,50 @@ def _chord(robot, q, w, yu, B):
     return (yu, residual, iterations, B, path, evals, ok) if ok else None
 
 
-def _continuation(robot, q, w, yu):
-    """Ramp the wrench from 0 to ``w`` with equilibrium predictors; the Newton result at full
-    load or ``None``."""
-    res = _newton(robot, q, np.zeros(6), yu)
-    if res is None or not res[6]:
-        return None
-    lam, dlam = 0.0, 1.0
-    evals = res[5]
+def _ramp(robot, q, w, res, lam, search):
+    """Continue the Newton result ``res`` at load ``lam w`` toward ``w`` in adaptive
+    increments, each predicted from global equilibrium and corrected by Newton. Returns
+    ``(lam reached, its result, the result before it or None, RHS evaluations)``; ``lam < 1``
+    when an increment of 1/1024 no longer converges (a fold of the branch)."""
+    dlam, prev, evals = 1.0, None, 0
     while lam < 1.0:
         target = min(1.0, lam + dlam)
         trial = _newton(robot, q, target * w,
                         _equilibrium_guess(robot, q, target * w, res[0], res[4][-1, 10:13]),
                         STEP_ITER, 6)
-        if trial is not None and trial[6]:
+        if target == 1.0:
+            search.record(trial)
+        if _converged(trial):
             evals += trial[5]
-            lam, res = target, trial
+            prev, lam, res = res, target, trial
             dlam = min(2.0 * dlam, 1.0)
         else:
             dlam *= 0.5
             if dlam < 1.0 / 1024:
-                return None
-    return (*res[:5], evals, True)
+                break
+    return lam, res, prev, evals
+
+
+def _continuation(robot, q, w, yu, search):
+    """Solve unloaded from ``yu``, then ramp the wrench to ``w``: ``(Newton result at full
+    load, None)``, or ``(None, (lam, result, previous result))`` where the ramp stalled
+    (``(None, None)`` when the unloaded solve failed)."""
+    res = _newton(robot, q, np.zeros(6), yu)
+    if not _converged(res):
+        return None, None
+    search.starts += 1
+    lam, end, prev, evals = _ramp(robot, q, w, res, 0.0, search)
+    if lam < 1.0:
+        return None, (lam, end, prev)
+    return (*end[:5], res[5] + evals, True), None
 
 
 RESTART_TORSION = (-2.0, 2.0, -4.0, 4.0, -6.0, 6.0, -8.0, 8.0, -10.0, 10.0)
 """Offsets (1/m) of ``u_1z(0)`` tried by :func:`_restarts`, smallest first."""
 
 
-def _restarts(robot, q, w, yu):
-    """Newton from a deterministic sweep around the equilibrium-predicted ``y_u(0)``.
+def _restart_starts(robot, q, w, yu) -> Iterator[np.ndarray]:
+    """The deterministic sweep of starts around the equilibrium-predicted ``y_u(0)``.
 
     Near an elastic instability Newton from ``y_u0`` can stall in a local minimum of the
     residual; under load the branch followed from the unloaded solution can end at a fold
@@ -150,7 +203,7 @@ def _restarts(robot, q, w, yu):
     (``RESTART_TORSION``) and flips the signs of the predicted base bending moment.
     """
     base = _newton(robot, q, np.zeros(6), yu) if np.any(w != 0.0) else None
-    start = yu if base is None or not base[6] else _equilibrium_guess(
+    start = yu if not _converged(base) else _equilibrium_guess(
         robot, q, w, base[0], base[4][-1, 10:13])
     n = robot.n
     flips = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)) if np.any(start[n:]) else (
@@ -161,13 +214,19 @@ def _restarts(robot, q, w, yu):
             trial[0] += du
             trial[n] *= sx
             trial[n + 1] *= sy
-            res = _newton(robot, q, w, trial, STEP_ITER, 8)
-            if res is not None and res[6]:
-                return res
+            yield trial
+
+
+def _restarts(robot, q, w, yu, search):
+    """Newton from :func:`_restart_starts` until one converges (``None`` if none does)."""
+    for trial in _restart_starts(robot, q, w, yu):
+        res = search.newton(robot, q, w, trial, STEP_ITER, 8)
+        if _converged(res):
+            return res
     return None
 
 
-def _scipy_root(robot, q, w, yu):
+def _scipy_root(robot, q, w, yu, search):
     tp, max_step = robot.tube_table, robot.max_step
     nu = robot.n + 2
     S1 = core.unknown_seeds(robot.n)
@@ -178,50 +237,211 @@ def _scipy_root(robot, q, w, yu):
             return np.full(nu, 1e6), np.eye(nu)
         return r, Bu
 
+    search.starts += 1
     sol = scipy.optimize.root(fun, yu, jac=True, method="hybr", options={"xtol": 1e-14})
     # polish with Newton so that the result meets the tolerance and carries the path
-    res = _newton(robot, q, w, sol.x)
-    if res is not None and res[6]:
-        return res
-    return None
+    res = search.record(_newton(robot, q, w, sol.x))
+    return res if _converged(res) else None
 
 
-def solve_shape(robot, q, wrench=None, *, guess=None) -> Shape:
-    """Solve the BVP for joints ``q`` and tip wrench ``[F, L]``; see the module docstring."""
+SNAP_LOAD = 0.02
+"""Load fraction beyond a fold at which :func:`_snap` restarts Newton."""
+
+SNAP_TORSION = (2.0, 4.0, 6.0, 9.0, 13.0)
+"""Amplitudes (1/m, in the scaled unknowns ``[u_z, m_xy / sum E I]``) of the displacement
+along the critical mode tried by :func:`_snap`, smallest first."""
+
+MAX_SNAPS = 3
+"""Folds that :func:`_snap_through` jumps at most."""
+
+
+def _build(robot, q, w, res, method: str) -> Shape:
+    yu, residual, iterations, Bu, path, evals, _ = res
+    return Shape.from_path(robot, q, w, path, y_u0=yu, residual=float(residual),
+                           iterations=int(iterations), rhs_evaluations=int(evals),
+                           chord_matrix=Bu, method=method)
+
+
+def _unknown_scale(robot) -> np.ndarray:
+    """Scale of the unknowns ``[u_1z..u_nz (1/m), m_x, m_y (N m)]`` that makes them 1/m."""
+    return np.r_[np.ones(robot.n), np.full(2, 1.0 / robot.tube_table[:, 0].sum())]
+
+
+def _snap(robot, q, w, lam, res, prev, search) -> Iterator:
+    """``(load fraction, Newton result)`` just beyond the fold that the continuation reached at
+    ``lam`` with ``res`` (``prev`` the state before it): Newton at ``lam + SNAP_LOAD`` from
+    ``res`` displaced along the critical mode (the right singular vector of the scaled
+    ``B_u``) by the amplitudes :data:`SNAP_TORSION`, in the direction of the state's motion
+    first; stable landings first."""
+    scale = _unknown_scale(robot)
+    mode = np.linalg.svd(res[3] / scale[None, :])[2][-1] / scale
+    motion = 1.0 if prev is None or mode @ (scale**2 * (res[0] - prev[0])) >= 0.0 else -1.0
+    target = min(1.0, lam + SNAP_LOAD)
+    solve = search.newton if target == 1.0 else _newton
+    unstable = []
+    for amplitude in SNAP_TORSION:
+        for sign in (motion, -motion):
+            start = _equilibrium_guess(robot, q, target * w, res[0] + sign * amplitude * mode,
+                                       res[4][-1, 10:13])
+            trial = solve(robot, q, target * w, start)
+            if not _converged(trial):
+                continue
+            if _build(robot, q, target * w, trial, "snap-through").stable:
+                yield target, trial
+            else:
+                unstable.append((target, trial))
+    yield from unstable
+
+
+def _beyond_fold(robot, q, w, lam, res, prev, search, snaps: int, every: bool) -> Iterator:
+    """Full-load results past the fold at ``lam``: each landing of :func:`_snap` continued by
+    :func:`_continued` (``every``), or only the first."""
+    for lam_j, landed in _snap(robot, q, w, lam, res, prev, search):
+        yield from _continued(robot, q, w, lam_j, landed, search, snaps - 1)
+        if not every:
+            return
+
+
+def _continued(robot, q, w, lam, res, search, snaps: int) -> Iterator:
+    """Full-load results of the continuation from ``res`` at ``lam``, through at most
+    ``snaps`` folds (the first landing of each)."""
+    lam, res, prev, _ = _ramp(robot, q, w, res, lam, search)
+    if lam >= 1.0:
+        yield res
+    elif snaps > 0:
+        yield from _beyond_fold(robot, q, w, lam, res, prev, search, snaps, False)
+
+
+def _snap_through(robot, q, w, yu, stall, search):
+    """Stage 5: the first full-load result of the continuation through folds, from the stall
+    of stage 2 (every landing of its fold tried) or, when the unloaded solve from ``yu``
+    failed there, from the first unloaded equilibrium of the torsion sweep."""
+    if stall is not None:
+        results = _beyond_fold(robot, q, w, *stall, search, MAX_SNAPS, True)
+    else:
+        base = _restarts(robot, q, np.zeros(6), yu, _Search())
+        results = iter(()) if base is None else _continued(robot, q, w, 0.0, base, search,
+                                                           MAX_SNAPS)
+    return next(results, None)
+
+
+def _solve(robot, q, w, guess) -> Shape:
+    """Stages 0-5 (see the module notes) for validated inputs."""
+    yu = initial_guess(robot, guess)
+    loaded = bool(np.any(w != 0.0))
+    search = _Search()
+    res = stall = None
+    method = "chord"
+    if isinstance(guess, Shape):
+        search.starts += 1
+        res = search.record(_chord(robot, q, w, yu, guess.chord_matrix))
+    if not _converged(res):
+        method = "newton"
+    if not _converged(res) and (guess is not None or not loaded):
+        res = search.newton(robot, q, w, yu)
+    if not _converged(res) and loaded:
+        method = "continuation"
+        res, stall = _continuation(robot, q, w, yu, search)
+    if not _converged(res):
+        method = "restarts"
+        res = _restarts(robot, q, w, yu, search)
+    if not _converged(res):
+        method = "scipy-root"
+        res = _scipy_root(robot, q, w, yu, search)
+    if not _converged(res) and loaded:
+        method = "snap-through"
+        res = _snap_through(robot, q, w, yu, stall, search)
+    if not _converged(res):
+        raise ConvergenceError(
+            f"shooting did not converge for q = {np.array2string(q, precision=6)}, wrench = "
+            f"{np.array2string(w, precision=6)}: best finite scaled boundary residual "
+            f"{search.best:.3g} 1/m (tolerance {TOLERANCE:g}) after {search.starts} starts of "
+            "Newton, load continuation, restarts, SciPy root and snap-through",
+            residual=search.best, starts=search.starts, q=q, wrench=w)
+    return _build(robot, q, w, res, method)
+
+
+def solve_shape(robot, q, wrench=None, *, guess=None, check_stability: bool = True) -> Shape:
+    """Solve the BVP for joints ``q`` and tip wrench ``[F, L]``; see the module docstring.
+
+    With ``check_stability`` (default) an elastically unstable solution raises an
+    :class:`~ctrqp.errors.UnstableEquilibriumWarning` (the test costs about one Newton
+    iteration and is cached on the shape).
+    """
     q = robot.check_q(q)
     w = check_wrench(wrench)
     if (isinstance(guess, Shape) and guess.robot == robot and np.array_equal(guess.q, q)
             and np.array_equal(guess.wrench, w)):
         return guess  # the same problem: its solution
-    yu = initial_guess(robot, guess)
+    shape = _solve(robot, q, w, guess)
+    if check_stability and not shape.stable:
+        test = shape.jacobi_test
+        warnings.warn(UnstableEquilibriumWarning(
+            f"the equilibrium at q = {np.array2string(q, precision=6)}, wrench = "
+            f"{np.array2string(w, precision=6)} is elastically unstable: {test.index} "
+            f"negative eigenvalue(s) of the second variation, stability {test.value:.3g}"),
+            stacklevel=3)
+    return shape
+
+
+def _distinct(robot, found: list, res) -> bool:
+    """Whether ``res`` is a new equilibrium: its scaled unknowns differ from every one in
+    ``found`` by more than 1e-6 1/m (the IVP from ``y_u(0)`` is unique)."""
+    scale = _unknown_scale(robot)
+    return all(np.max(np.abs(scale * (res[0] - other[0]))) > 1e-6 for other in found)
+
+
+def find_equilibria(robot, q, wrench=None) -> list[Shape]:
+    """Every distinct equilibrium of ``q`` under ``wrench`` that a deterministic multi-start
+    finds, the stable ones first (each group in the order found); ``Shape.stability`` of each
+    is computed. Raises :class:`ConvergenceError` when no start converges.
+
+    Starts: the default cold solve (:func:`solve_shape`); Newton from ``y_u(0) = 0``; Newton
+    from each start of the torsion sweep (:data:`RESTART_TORSION`, base moment sign flips)
+    around the load-predicted start; under load, continuation from every distinct unloaded
+    equilibrium of those starts, through folds (every landing of the first fold continued).
+    """
+    q = robot.check_q(q)
+    w = check_wrench(wrench)
     loaded = bool(np.any(w != 0.0))
-    best = np.inf
-    res = None
-    method = "chord"
-    if isinstance(guess, Shape):
-        res = _chord(robot, q, w, yu, guess.chord_matrix)
-    if res is None or not res[6]:
-        method = "newton"
-    if (res is None or not res[6]) and (guess is not None or not loaded):
-        res = _newton(robot, q, w, yu)
-        if res is not None:
-            best = res[1]
-    if (res is None or not res[6]) and loaded:
-        method = "continuation"
-        res = _continuation(robot, q, w, yu)
-    if res is None or not res[6]:
-        method = "restarts"
-        res = _restarts(robot, q, w, yu)
-    if res is None or not res[6]:
-        method = "scipy-root"
-        res = _scipy_root(robot, q, w, yu)
-    if res is None or not res[6]:
+    search = _Search()
+    found: list = []
+    methods: list[str] = []
+
+    def keep(res, method):
+        if _converged(res) and _distinct(robot, found, res):
+            found.append(res)
+            methods.append(method)
+
+    try:
+        default = _solve(robot, q, w, None)
+        found.append((default.y_u0, default.residual, default.iterations, default.chord_matrix,
+                      None, default.rhs_evaluations, True))
+        methods.append(default.method)
+    except ConvergenceError:
+        default = None
+    zero = np.zeros(robot.n + 2)
+    keep(search.newton(robot, q, w, zero), "newton")
+    for start in _restart_starts(robot, q, w, zero):
+        keep(search.newton(robot, q, w, start, STEP_ITER, 8), "restarts")
+    if loaded:
+        unloaded: list = []
+        for start in (zero, *_restart_starts(robot, q, np.zeros(6), zero)):
+            res = _newton(robot, q, np.zeros(6), start, STEP_ITER, 8)
+            if _converged(res) and _distinct(robot, unloaded, res):
+                unloaded.append(res)
+        for base in unloaded:
+            lam, res, prev, _ = _ramp(robot, q, w, base, 0.0, search)
+            results = iter([res]) if lam >= 1.0 else _beyond_fold(
+                robot, q, w, lam, res, prev, search, MAX_SNAPS, True)
+            for res in results:
+                keep(res, "snap-through" if lam < 1.0 else "continuation")
+    if not found:
         raise ConvergenceError(
-            f"shooting did not converge for q = {np.array2string(q, precision=6)}, wrench = "
-            f"{np.array2string(w, precision=6)}: best scaled boundary residual {best:.3g} 1/m "
-            f"(tolerance {TOLERANCE:g}) after Newton, load continuation, restarts and SciPy root",
-            residual=best, q=q, wrench=w)
-    yu, residual, iterations, Bu, path, evals, _ = res
-    return Shape.from_path(robot, q, w, path, y_u0=yu, residual=float(residual),
-                           iterations=int(iterations), rhs_evaluations=int(evals),
-                           chord_matrix=Bu, method=method)
+            f"no equilibrium found for q = {np.array2string(q, precision=6)}, wrench = "
+            f"{np.array2string(w, precision=6)} after {search.starts} starts: best finite "
+            f"scaled boundary residual {search.best:.3g} 1/m",
+            residual=search.best, starts=search.starts, q=q, wrench=w)
+    shapes = [default if default is not None and i == 0 else _build(robot, q, w, res, method)
+              for i, (res, method) in enumerate(zip(found, methods, strict=True))]
+    return sorted(shapes, key=lambda shape: not shape.stable)

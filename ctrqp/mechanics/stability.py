@@ -1,0 +1,251 @@
+"""Elastic stability of a solved equilibrium: the Jacobi (conjugate-point) test, the measure and
+its q-gradient. The derivation is in ``docs/stability.md``; in short:
+
+Without friction and under a conservative tip load the equilibria of eqs. ode_kinematics ..
+boundary_definition are the critical points of the elastic energy plus the load potential,
+and an equilibrium is stable when the second variation of that energy is positive definite.
+The first-order jets along the shooting unknowns ``y_u(0)`` are the Jacobi fields (solutions of
+the linearised equations) that meet the base conditions of eq. initial_cond, the straight
+transmissions behind the constraint plane included. In canonical coordinates -- the body
+rotation ``eta = (R^T dR)^vee`` of tube 1 and the absolute twists ``psi_i = d theta_i + eta_z``
+of tubes 2..n (frozen where the tube ends), with momenta ``pi = d mu_1 - mu x eta / 2``
+(``mu`` the total moment ``m^b``, ``d mu_1 = [d m_x, d m_y, G J_1 d u_1z]``) and
+``p_i = G J_i d u_iz`` -- the ``n + 2`` fields span a Lagrangian plane ``(X(s), P(s))``:
+``X^T P`` is symmetric. Then (the Morse index theorem, counted with multiplicity)
+
+    index = #{s in (0, L): det X(s) = 0} + #{negative eigenvalues of S = B X(L)^-1}
+
+where ``B = P(L) + K X(L)`` is the linearised tip condition (``B_u`` of eq. IVP_db up to a
+positive row scaling; ``K = -[mu_L]^ / 2`` from a tip moment) and ``S`` the condensed tip
+stiffness. The zeros of ``det X`` (conjugate points of the clamped problem) are counted through
+the eigen-angles of the unitary ``W = (X + iP)(X - iP)^-1``, which cross ``-1`` only downward:
+a double crossing (a round straight tube buckling in two planes at once) counts twice.
+
+The measure is Gilbert et al.'s determinant generalised to loads and bending: the determinant
+of the boundary Jacobian, ``det(B_u) (sum_i E I_i)^2``, which is 1 for straight torsion-free
+tubes, vanishes exactly where equilibria bifurcate (simple or double) and is positive on
+stable equilibria; on unstable ones the measure is ``-|det|``, so that it crosses zero at every
+change of stability. A dead tip moment is not conservative: the same test then reads the
+static (divergence) stability of the linearised problem, counting eigenvalues of ``S`` with a
+negative real part.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numba import njit
+
+from ctrqp.mechanics import core
+from ctrqp.mechanics.shape import Shape
+
+__all__ = ["Stability", "elastic_stability", "stability_gradient"]
+
+MAX_PHASE_STEP = math.pi / 2
+"""Largest change of the phase of ``det W`` between two samples; larger steps are subdivided
+(a crossing of ``-1`` would be missed only if the phase moved by more than ``2 pi`` minus
+this between samples)."""
+
+SAMPLES = 24
+"""Arc-length samples of the first try (evenly spaced, plus the tube ends)."""
+
+MAX_REFINEMENTS = 8
+"""Subdivisions of the samples at most (each halves the offending intervals)."""
+
+END_TOLERANCE = 1e-12
+"""Arc length (m) within which a sample counts as a tube's end (where its twist freezes)."""
+
+
+@dataclass(frozen=True)
+class Stability:
+    """The Jacobi test of one equilibrium (see the module notes).
+
+    ``value``: the measure, ``det(B_u) (sum E I)^2`` on stable equilibria (1 for straight
+    torsion-free tubes) and ``-|det(B_u)| (sum E I)^2`` otherwise; zero at bifurcations.
+    ``index``: negative eigenvalues of the second variation (conjugate points counted with
+    multiplicity); ``conjugate``: of them, the zeros of ``det X`` in ``(0, L)``; ``stable``:
+    ``index == 0``. ``determinant``: ``det(B_u) (sum E I)^2`` with its sign.
+    """
+
+    value: float
+    index: int
+    conjugate: int
+    determinant: float
+
+    @property
+    def stable(self) -> bool:
+        """Whether the second variation is positive definite (no conjugate point)."""
+        return self.index == 0
+
+
+def _scales(shape: Shape) -> np.ndarray:
+    """Symplectic scaling ``sqrt(stiffness / ell)`` of the canonical coordinates
+    ``[eta_x, eta_y, eta_z, psi_2..psi_n]`` (the count does not depend on it). With the
+    smallest stiffnesses (tube 1's) and ``ell`` the shortest of the robot's length and the
+    wavelengths ``1 / omega`` of the load and of the torsion-bending coupling, the
+    eigen-angles of ``W`` move at most about ``2 omega`` per metre."""
+    tp = shape.robot.tube_table
+    force, moment = np.linalg.norm(shape.wrench[:3]), np.linalg.norm(shape.wrench[3:])
+    omega = max(1.0 / shape.length, math.sqrt(force / tp[0, 0]), moment / (2.0 * tp[0, 0]),
+                float(np.max(tp[:, 2] * np.sqrt(tp[:, 0] / tp[:, 1]))))
+    return np.sqrt(np.r_[tp[0, 0], tp[0, 0], tp[:, 1]] * omega)
+
+
+def tube_ends(robot, q: np.ndarray) -> np.ndarray:
+    """Arc lengths ``s_e,i`` where the tubes end, as the core's layout takes them (an outer
+    tube never ends after an inner one)."""
+    return np.minimum.accumulate(q[1::2] + robot.tube_table[:, 4])
+
+
+@njit(cache=True)
+def jacobi_frames(Yp, tp, s, ends, scale):
+    """Canonical Jacobi frames at the samples ``s``: ``X`` (configuration) and ``P``
+    (momenta), ``N x (n+2) x (n+2)``, from the first-order jets ``Yp`` along ``y_u(0)``
+    (``N x NS x (1 + n + 2)``); rows ``[eta (3), psi_2..psi_n]`` and
+    ``[pi (3), p_2..p_n]``, multiplied by ``scale`` and ``1 / scale``. Also returns the tip
+    moment ``mu`` of the last sample."""
+    N = Yp.shape[0]
+    n = tp.shape[0]
+    m = n + 2
+    iuz = 12 + n - 1
+    im = iuz + n
+    X = np.zeros((N, m, m))
+    P = np.zeros((N, m, m))
+    frozen = np.zeros(n, np.bool_)
+    mu = np.zeros(3)
+    for j in range(N):
+        mu[0] = Yp[j, im, 0]
+        mu[1] = Yp[j, im + 1, 0]
+        mu[2] = 0.0
+        for i in range(n):
+            if i == 0 or s[j] < ends[i]:
+                mu[2] += tp[i, 1] * Yp[j, iuz + i, 0]
+        for k in range(1, m + 1):
+            e = np.zeros(3)  # vee(R^T dR)
+            for r in range(3):
+                e[0] += Yp[j, 3 * r + 2, 0] * Yp[j, 3 * r + 1, k]
+                e[1] += Yp[j, 3 * r, 0] * Yp[j, 3 * r + 2, k]
+                e[2] += Yp[j, 3 * r + 1, 0] * Yp[j, 3 * r, k]
+            dmu = np.array([Yp[j, im, k], Yp[j, im + 1, k], tp[0, 1] * Yp[j, iuz, k]])
+            cross = np.array([mu[1] * e[2] - mu[2] * e[1], mu[2] * e[0] - mu[0] * e[2],
+                              mu[0] * e[1] - mu[1] * e[0]])
+            for r in range(3):
+                X[j, r, k - 1] = scale[r] * e[r]
+                P[j, r, k - 1] = (dmu[r] - 0.5 * cross[r]) / scale[r]
+            for i in range(1, n):
+                if frozen[i]:
+                    X[j, 2 + i, k - 1] = X[j - 1, 2 + i, k - 1]
+                else:
+                    X[j, 2 + i, k - 1] = scale[2 + i] * (Yp[j, 12 + i - 1, k] + e[2])
+                P[j, 2 + i, k - 1] = tp[i, 1] * Yp[j, iuz + i, k] / scale[2 + i]
+        for i in range(1, n):
+            if s[j] >= ends[i] - END_TOLERANCE:
+                frozen[i] = True
+    return X, P, mu.copy()
+
+
+@njit(cache=True)
+def frame_phases(X, P):
+    """``2 arg det(X + iP)`` at every sample: the phase of ``det W``, the sum of its
+    eigen-angles."""
+    N = X.shape[0]
+    out = np.empty(N)
+    for j in range(N):
+        d = np.linalg.det(X[j] + 1j * P[j])
+        out[j] = 2.0 * math.atan2(d.imag, d.real)
+    return out
+
+
+def _angles(X: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Eigen-angles of ``W = (X + iP)(X - iP)^-1`` in ``(-pi, pi]``."""
+    Z = X + 1j * P
+    angles = np.angle(np.linalg.eigvals(np.linalg.solve(np.conj(Z).T, Z.T).T))
+    return np.where(angles <= -math.pi, angles + 2.0 * math.pi, angles)
+
+
+def _frames(shape: Shape, points: np.ndarray):
+    robot = shape.robot
+    _, b, Yp, _, _ = core.evaluate(robot.tube_table, shape.q, shape.wrench, shape.y_u0,
+                                   core.unknown_seeds(robot.n), 0, points, robot.max_step)
+    X, P, mu = jacobi_frames(Yp, robot.tube_table, points, tube_ends(robot, shape.q),
+                             _scales(shape))
+    return b[:, 1:], X, P, mu
+
+
+def _sampled_frames(shape: Shape):
+    """Frames at :data:`SAMPLES` arc lengths and the tube ends, the intervals subdivided until
+    the phase of ``det W`` moves by at most :data:`MAX_PHASE_STEP` between samples. Returns
+    ``(B_u, X, P, mu_L, phase change from the first sample after s = 0 to the tip)``."""
+    points = np.union1d(np.linspace(0.0, shape.length, SAMPLES), tube_ends(shape.robot,
+                                                                           shape.q))
+    for _ in range(MAX_REFINEMENTS + 1):
+        Bu, X, P, mu = _frames(shape, points)
+        step = np.angle(np.exp(1j * np.diff(frame_phases(X[1:], P[1:]))))
+        big = np.flatnonzero(np.abs(step) > MAX_PHASE_STEP)
+        if big.size == 0:
+            break
+        mids = 0.5 * (points[1 + big] + points[2 + big])
+        points = np.sort(np.concatenate([points, mids]))
+    return Bu, X, P, mu, float(step.sum())
+
+
+def elastic_stability(shape: Shape) -> Stability:
+    """The Jacobi test of ``shape`` (see :class:`Stability` and the module notes); one
+    first-order integration along ``y_u(0)`` with the jets sampled at the grid nodes."""
+    robot = shape.robot
+    n = robot.n
+    Bu, X, P, mu, travel = _sampled_frames(shape)
+    start = _angles(X[1], P[1])
+    tip = _angles(X[-1], P[-1])
+    conjugate = round(float(tip.sum() - start.sum() - travel) / (2.0 * math.pi))
+    if not np.any(shape.wrench[3:]):  # conservative: S symmetric, inertia from the angles
+        negative = int(np.count_nonzero(tip < 0.0))
+    else:
+        scale = _scales(shape)
+        K = np.zeros((n + 2, n + 2))
+        K[:3, :3] = 0.5 * np.array([[0.0, mu[2], -mu[1]], [-mu[2], 0.0, mu[0]],
+                                    [mu[1], -mu[0], 0.0]]) / np.outer(scale[:3], scale[:3])
+        lam = scipy.linalg.eigvals(P[-1] + K @ X[-1], X[-1])
+        negative = int(np.count_nonzero(np.isfinite(lam) & (lam.real < 0.0)))
+    index = conjugate + negative
+    det = float(np.linalg.det(Bu)) * robot.tube_table[:, 0].sum() ** 2
+    value = det if index == 0 else -abs(det)
+    return Stability(value=value, index=index, conjugate=conjugate, determinant=det)
+
+
+def _pair_column(a: int, c: int, M: int) -> int:
+    """Column (after the first-order ones) of the second-order pair ``(a, c)``, ``a <= c``, in
+    the jets' row-major triangle order (:mod:`ctrqp.mechanics.jets`)."""
+    return a * M - a * (a - 1) // 2 + (c - a)
+
+
+def stability_gradient(shape: Shape) -> tuple[Stability, np.ndarray]:
+    """The test of ``shape`` and the q-gradient of its measure (2n,), by Jacobi's formula
+    ``d det B_u = det B_u tr(B_u^-1 dB_u)`` with the total derivatives ``dB_u/dq_k`` along
+    the equilibrium: one integration with second-order jets for the pairs of the ``n + 2``
+    shooting directions with themselves and the ``2 n`` joints (eqs. IVP_boundary_constr,
+    DU), ``dy_u(0)/dq = -B_u^-1 B_q``."""
+    robot = shape.robot
+    n, nq = robot.n, robot.dof
+    nu = n + 2
+    M = nu + nq
+    S1 = np.zeros((3 * n + 8, M))
+    S1[nq + 6:, :nu] = np.eye(nu)
+    S1[:nq, nu:] = np.eye(nq)
+    _, b, _, _, _ = core.evaluate(robot.tube_table, shape.q, shape.wrench, shape.y_u0, S1, nu,
+                                  np.zeros(0), robot.max_step)
+    Bu = b[:, 1:1 + nu]
+    Z = -np.linalg.solve(Bu, b[:, 1 + nu:1 + M])  # d y_u(0) / dq
+    second = b[:, 1 + M:]
+    dB = np.empty((nu, nu, nq))
+    for j in range(nu):
+        H = np.column_stack([second[:, _pair_column(min(j, l), max(j, l), M)]
+                             for l in range(nu)])
+        G = np.column_stack([second[:, _pair_column(j, nu + k, M)] for k in range(nq)])
+        dB[:, j, :] = G + H @ Z
+    result = elastic_stability(shape)
+    trace = np.einsum("ji,ijk->k", np.linalg.inv(Bu), dB)
+    return result, result.value * trace
