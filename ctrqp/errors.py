@@ -30,16 +30,21 @@ class ConvergenceError(CtrqpError, RuntimeError):
         The smallest finite scaled boundary residual (1/m) reached under the full load, or
         ``inf`` when no iterate stayed finite.
     starts:
-        How many initial guesses the search tried under the full load.
+        How many initial guesses the search tried (at any load; continuation increments
+        excluded).
+    load:
+        The largest fraction of the wrench under which the load continuation found an
+        equilibrium (``nan`` when not even the unloaded problem was solved).
     q, wrench:
         The inputs of the failed solve.
     """
 
     def __init__(self, message: str, *, residual: float = float("inf"), starts: int = 0,
-                 q=None, wrench=None):
+                 load: float = float("nan"), q=None, wrench=None):
         super().__init__(message)
         self.residual = float(residual)
         self.starts = int(starts)
+        self.load = float(load)
         self.q = None if q is None else np.array(q, dtype=float)
         self.wrench = None if wrench is None else np.array(wrench, dtype=float)
 

@@ -23,8 +23,10 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
    ``B_u``; first in the direction the state was moving, amplitudes
    :data:`SNAP_TORSION`), preferring a stable landing, and the continuation goes on from
    there, up to :data:`MAX_SNAPS` folds. This is the equilibrium that the robot reaches when
-   the load is applied slowly; it runs only where stages 0-4 fail, so every equilibrium they
-   find is unchanged.
+   the load is applied slowly;
+6. after a warm start: the cold solve (stages 1-5 from ``y_u0 = 0``).
+
+Stages 5 and 6 run only where stages 0-4 fail, so every equilibrium those find is unchanged.
 
 If none converges, :class:`~ctrqp.errors.ConvergenceError` carries the smallest finite residual
 reached under the full load and the number of starts tried. A NaN residual is never taken as
@@ -99,12 +101,14 @@ def _converged(res) -> bool:
 
 
 class _Search:
-    """Bookkeeping of one solve: starts tried and the best finite residual under the full
-    load (for :class:`ConvergenceError`)."""
+    """Bookkeeping of one solve for :class:`ConvergenceError`: the starts tried (fresh
+    initial guesses at any load; continuation increments excluded), the best finite residual
+    under the full load and the largest load fraction at which an equilibrium was found."""
 
     def __init__(self) -> None:
         self.starts = 0
         self.best = math.inf
+        self.load = math.nan
 
     def record(self, res):
         """Note a full-load result (``None`` allowed); returns it."""
@@ -112,10 +116,16 @@ class _Search:
             self.best = float(res[1])
         return res
 
-    def newton(self, robot, q, w, yu, max_iter=MAX_ITER, max_halvings=20):
-        """Newton under the full load from a fresh start."""
+    def reached(self, lam: float) -> None:
+        """Note an equilibrium found at load fraction ``lam``."""
+        if not self.load >= lam:
+            self.load = lam
+
+    def newton(self, robot, q, w, yu, max_iter=MAX_ITER, max_halvings=20, *, full=True):
+        """Newton from a fresh start, under the full load unless ``full`` is false."""
         self.starts += 1
-        return self.record(_newton(robot, q, w, yu, max_iter, max_halvings))
+        res = _newton(robot, q, w, yu, max_iter, max_halvings)
+        return self.record(res) if full else res
 
 
 def _equilibrium_guess(robot, q, w, yu, tip):
@@ -167,6 +177,7 @@ def _ramp(robot, q, w, res, lam, search):
         if _converged(trial):
             evals += trial[5]
             prev, lam, res = res, target, trial
+            search.reached(lam)
             dlam = min(2.0 * dlam, 1.0)
         else:
             dlam *= 0.5
@@ -179,10 +190,10 @@ def _continuation(robot, q, w, yu, search):
     """Solve unloaded from ``yu``, then ramp the wrench to ``w``: ``(Newton result at full
     load, None)``, or ``(None, (lam, result, previous result))`` where the ramp stalled
     (``(None, None)`` when the unloaded solve failed)."""
-    res = _newton(robot, q, np.zeros(6), yu)
+    res = search.newton(robot, q, np.zeros(6), yu, full=False)
     if not _converged(res):
         return None, None
-    search.starts += 1
+    search.reached(0.0)
     lam, end, prev, evals = _ramp(robot, q, w, res, 0.0, search)
     if lam < 1.0:
         return None, (lam, end, prev)
@@ -217,10 +228,11 @@ def _restart_starts(robot, q, w, yu) -> Iterator[np.ndarray]:
             yield trial
 
 
-def _restarts(robot, q, w, yu, search):
-    """Newton from :func:`_restart_starts` until one converges (``None`` if none does)."""
+def _restarts(robot, q, w, yu, search, full=True):
+    """Newton from :func:`_restart_starts` until one converges (``None`` if none does);
+    ``full``: ``w`` is the full load of the search."""
     for trial in _restart_starts(robot, q, w, yu):
-        res = search.newton(robot, q, w, trial, STEP_ITER, 8)
+        res = search.newton(robot, q, w, trial, STEP_ITER, 8, full=full)
         if _converged(res):
             return res
     return None
@@ -277,15 +289,15 @@ def _snap(robot, q, w, lam, res, prev, search) -> Iterator:
     mode = np.linalg.svd(res[3] / scale[None, :])[2][-1] / scale
     motion = 1.0 if prev is None or mode @ (scale**2 * (res[0] - prev[0])) >= 0.0 else -1.0
     target = min(1.0, lam + SNAP_LOAD)
-    solve = search.newton if target == 1.0 else _newton
     unstable = []
     for amplitude in SNAP_TORSION:
         for sign in (motion, -motion):
             start = _equilibrium_guess(robot, q, target * w, res[0] + sign * amplitude * mode,
                                        res[4][-1, 10:13])
-            trial = solve(robot, q, target * w, start)
+            trial = search.newton(robot, q, target * w, start, full=target == 1.0)
             if not _converged(trial):
                 continue
+            search.reached(target)
             if _build(robot, q, target * w, trial, "snap-through").stable:
                 yield target, trial
             else:
@@ -319,17 +331,17 @@ def _snap_through(robot, q, w, yu, stall, search):
     if stall is not None:
         results = _beyond_fold(robot, q, w, *stall, search, MAX_SNAPS, True)
     else:
-        base = _restarts(robot, q, np.zeros(6), yu, _Search())
+        base = _restarts(robot, q, np.zeros(6), yu, search, full=False)
         results = iter(()) if base is None else _continued(robot, q, w, 0.0, base, search,
                                                            MAX_SNAPS)
     return next(results, None)
 
 
-def _solve(robot, q, w, guess) -> Shape:
-    """Stages 0-5 (see the module notes) for validated inputs."""
+def _solve(robot, q, w, guess, search, *, snap_through: bool = True) -> Shape:
+    """Stages 0-6 (see the module notes; without ``snap_through`` only 0-4: the solver as it
+    was before stages 5 and 6) for validated inputs."""
     yu = initial_guess(robot, guess)
     loaded = bool(np.any(w != 0.0))
-    search = _Search()
     res = stall = None
     method = "chord"
     if isinstance(guess, Shape):
@@ -348,32 +360,42 @@ def _solve(robot, q, w, guess) -> Shape:
     if not _converged(res):
         method = "scipy-root"
         res = _scipy_root(robot, q, w, yu, search)
-    if not _converged(res) and loaded:
+    if not _converged(res) and loaded and snap_through:
         method = "snap-through"
         res = _snap_through(robot, q, w, yu, stall, search)
+    if not _converged(res) and guess is not None and snap_through:
+        return _solve(robot, q, w, None, search)  # stage 6: the cold solve
     if not _converged(res):
-        raise ConvergenceError(
-            f"shooting did not converge for q = {np.array2string(q, precision=6)}, wrench = "
-            f"{np.array2string(w, precision=6)}: best finite scaled boundary residual "
-            f"{search.best:.3g} 1/m (tolerance {TOLERANCE:g}) after {search.starts} starts of "
-            "Newton, load continuation, restarts, SciPy root and snap-through",
-            residual=search.best, starts=search.starts, q=q, wrench=w)
+        raise _failure(q, w, search)
     return _build(robot, q, w, res, method)
 
 
-def solve_shape(robot, q, wrench=None, *, guess=None, check_stability: bool = True) -> Shape:
+def _failure(q, w, search) -> ConvergenceError:
+    load = ("" if math.isnan(search.load) or search.load >= 1.0 else
+            f"; the load continuation reached {search.load:.3g} of the wrench")
+    return ConvergenceError(
+        f"no equilibrium found for q = {np.array2string(q, precision=6)}, wrench = "
+        f"{np.array2string(w, precision=6)}: best finite scaled boundary residual "
+        f"{search.best:.3g} 1/m (tolerance {TOLERANCE:g}) after {search.starts} starts of "
+        f"Newton, load continuation, restarts, SciPy root and snap-through{load}",
+        residual=search.best, starts=search.starts, load=search.load, q=q, wrench=w)
+
+
+def solve_shape(robot, q, wrench=None, *, guess=None, check_stability: bool = True,
+                snap_through: bool = True) -> Shape:
     """Solve the BVP for joints ``q`` and tip wrench ``[F, L]``; see the module docstring.
 
     With ``check_stability`` (default) an elastically unstable solution raises an
     :class:`~ctrqp.errors.UnstableEquilibriumWarning` (the test costs about one Newton
-    iteration and is cached on the shape).
+    iteration and is cached on the shape). ``snap_through=False`` stops after stage 4 (the
+    solver without the snap-through and cold fallbacks, for comparisons).
     """
     q = robot.check_q(q)
     w = check_wrench(wrench)
     if (isinstance(guess, Shape) and guess.robot == robot and np.array_equal(guess.q, q)
             and np.array_equal(guess.wrench, w)):
         return guess  # the same problem: its solution
-    shape = _solve(robot, q, w, guess)
+    shape = _solve(robot, q, w, guess, _Search(), snap_through=snap_through)
     if check_stability and not shape.stable:
         test = shape.jacobi_test
         warnings.warn(UnstableEquilibriumWarning(
@@ -414,7 +436,7 @@ def find_equilibria(robot, q, wrench=None) -> list[Shape]:
             methods.append(method)
 
     try:
-        default = _solve(robot, q, w, None)
+        default = _solve(robot, q, w, None, search)
         found.append((default.y_u0, default.residual, default.iterations, default.chord_matrix,
                       None, default.rhs_evaluations, True))
         methods.append(default.method)
@@ -437,11 +459,7 @@ def find_equilibria(robot, q, wrench=None) -> list[Shape]:
             for res in results:
                 keep(res, "snap-through" if lam < 1.0 else "continuation")
     if not found:
-        raise ConvergenceError(
-            f"no equilibrium found for q = {np.array2string(q, precision=6)}, wrench = "
-            f"{np.array2string(w, precision=6)} after {search.starts} starts: best finite "
-            f"scaled boundary residual {search.best:.3g} 1/m",
-            residual=search.best, starts=search.starts, q=q, wrench=w)
+        raise _failure(q, w, search)
     shapes = [default if default is not None and i == 0 else _build(robot, q, w, res, method)
               for i, (res, method) in enumerate(zip(found, methods, strict=True))]
     return sorted(shapes, key=lambda shape: not shape.stable)

@@ -45,12 +45,12 @@ from ctrqp.mechanics.shape import Shape
 __all__ = ["Stability", "elastic_stability", "stability_gradient"]
 
 MAX_PHASE_STEP = math.pi / 2
-"""Largest change of the phase of ``det W`` between two samples; larger steps are subdivided
+"""Default largest change of the phase of ``det W`` between two samples; larger steps are subdivided
 (a crossing of ``-1`` would be missed only if the phase moved by more than ``2 pi`` minus
 this between samples)."""
 
 SAMPLES = 24
-"""Arc-length samples of the first try (evenly spaced, plus the tube ends)."""
+"""Default arc-length samples of the first try (evenly spaced, plus the tube ends)."""
 
 MAX_REFINEMENTS = 8
 """Subdivisions of the samples at most (each halves the offending intervals)."""
@@ -148,22 +148,32 @@ def jacobi_frames(Yp, tp, s, ends, scale):
 
 
 @njit(cache=True)
-def frame_phases(X, P):
-    """``2 arg det(X + iP)`` at every sample: the phase of ``det W``, the sum of its
-    eigen-angles."""
+def phase_steps(X, P):
+    """Changes of the phase ``2 arg det(X + iP)`` of ``det W`` (the sum of its eigen-angles)
+    between consecutive samples, each in ``(-pi, pi]``."""
     N = X.shape[0]
-    out = np.empty(N)
+    out = np.empty(max(N - 1, 0))
+    prev = 0.0
     for j in range(N):
         d = np.linalg.det(X[j] + 1j * P[j])
-        out[j] = 2.0 * math.atan2(d.imag, d.real)
+        phase = 2.0 * math.atan2(d.imag, d.real)
+        if j > 0:
+            out[j - 1] = (phase - prev + math.pi) % (2.0 * math.pi) - math.pi
+        prev = phase
     return out
 
 
-def _angles(X: np.ndarray, P: np.ndarray) -> np.ndarray:
-    """Eigen-angles of ``W = (X + iP)(X - iP)^-1`` in ``(-pi, pi]``."""
+@njit(cache=True)
+def eigen_angles(X, P):
+    """Eigen-angles of the unitary ``W = (X + iP)(X - iP)^-1`` in ``(-pi, pi]``."""
     Z = X + 1j * P
-    angles = np.angle(np.linalg.eigvals(np.linalg.solve(np.conj(Z).T, Z.T).T))
-    return np.where(angles <= -math.pi, angles + 2.0 * math.pi, angles)
+    W = np.linalg.solve(np.ascontiguousarray(np.conj(Z).T), np.ascontiguousarray(Z.T)).T
+    lam = np.linalg.eigvals(np.ascontiguousarray(W))
+    out = np.empty(lam.shape[0])
+    for k in range(lam.shape[0]):
+        a = math.atan2(lam[k].imag, lam[k].real)
+        out[k] = a + 2.0 * math.pi if a <= -math.pi else a
+    return out
 
 
 def _frames(shape: Shape, points: np.ndarray):
@@ -175,16 +185,16 @@ def _frames(shape: Shape, points: np.ndarray):
     return b[:, 1:], X, P, mu
 
 
-def _sampled_frames(shape: Shape):
-    """Frames at :data:`SAMPLES` arc lengths and the tube ends, the intervals subdivided until
-    the phase of ``det W`` moves by at most :data:`MAX_PHASE_STEP` between samples. Returns
-    ``(B_u, X, P, mu_L, phase change from the first sample after s = 0 to the tip)``."""
-    points = np.union1d(np.linspace(0.0, shape.length, SAMPLES), tube_ends(shape.robot,
+def _sampled_frames(shape: Shape, samples: int, max_phase_step: float):
+    """Frames at ``samples`` arc lengths and the tube ends, the intervals subdivided until the
+    phase of ``det W`` moves by at most ``max_phase_step`` between samples. Returns ``(B_u, X,
+    P, mu_L, phase change from the first sample after s = 0 to the tip)``."""
+    points = np.union1d(np.linspace(0.0, shape.length, samples), tube_ends(shape.robot,
                                                                            shape.q))
     for _ in range(MAX_REFINEMENTS + 1):
         Bu, X, P, mu = _frames(shape, points)
-        step = np.angle(np.exp(1j * np.diff(frame_phases(X[1:], P[1:]))))
-        big = np.flatnonzero(np.abs(step) > MAX_PHASE_STEP)
+        step = phase_steps(X[1:], P[1:])
+        big = np.flatnonzero(np.abs(step) > max_phase_step)
         if big.size == 0:
             break
         mids = 0.5 * (points[1 + big] + points[2 + big])
@@ -192,14 +202,17 @@ def _sampled_frames(shape: Shape):
     return Bu, X, P, mu, float(step.sum())
 
 
-def elastic_stability(shape: Shape) -> Stability:
-    """The Jacobi test of ``shape`` (see :class:`Stability` and the module notes); one
-    first-order integration along ``y_u(0)`` with the jets sampled at the grid nodes."""
+def elastic_stability(shape: Shape, *, samples: int = SAMPLES,
+                      max_phase_step: float = MAX_PHASE_STEP) -> Stability:
+    """The Jacobi test of ``shape`` (see :class:`Stability` and the module notes): one
+    first-order integration along ``y_u(0)``, its jets sampled at ``samples`` arc lengths and
+    the tube ends, refined where the phase of ``det W`` moves by more than
+    ``max_phase_step``."""
     robot = shape.robot
     n = robot.n
-    Bu, X, P, mu, travel = _sampled_frames(shape)
-    start = _angles(X[1], P[1])
-    tip = _angles(X[-1], P[-1])
+    Bu, X, P, mu, travel = _sampled_frames(shape, samples, max_phase_step)
+    start = eigen_angles(X[1], P[1])
+    tip = eigen_angles(X[-1], P[-1])
     conjugate = round(float(tip.sum() - start.sum() - travel) / (2.0 * math.pi))
     if not np.any(shape.wrench[3:]):  # conservative: S symmetric, inertia from the angles
         negative = int(np.count_nonzero(tip < 0.0))
@@ -216,18 +229,22 @@ def elastic_stability(shape: Shape) -> Stability:
     return Stability(value=value, index=index, conjugate=conjugate, determinant=det)
 
 
-def _pair_column(a: int, c: int, M: int) -> int:
-    """Column (after the first-order ones) of the second-order pair ``(a, c)``, ``a <= c``, in
-    the jets' row-major triangle order (:mod:`ctrqp.mechanics.jets`)."""
+def _pair_columns(nu: int, M: int) -> np.ndarray:
+    """Columns (after the first-order ones) of the second-order pairs ``(j, c)`` of the first
+    ``nu`` directions with all ``M``, as an ``nu x M`` table (symmetric in its first ``nu``
+    columns), in the jets' row-major triangle order (:mod:`ctrqp.mechanics.jets`)."""
+    a = np.minimum.outer(np.arange(nu), np.arange(M))
+    c = np.maximum.outer(np.arange(nu), np.arange(M))
     return a * M - a * (a - 1) // 2 + (c - a)
 
 
 def stability_gradient(shape: Shape) -> tuple[Stability, np.ndarray]:
-    """The test of ``shape`` and the q-gradient of its measure (2n,), by Jacobi's formula
-    ``d det B_u = det B_u tr(B_u^-1 dB_u)`` with the total derivatives ``dB_u/dq_k`` along
-    the equilibrium: one integration with second-order jets for the pairs of the ``n + 2``
-    shooting directions with themselves and the ``2 n`` joints (eqs. IVP_boundary_constr,
-    DU), ``dy_u(0)/dq = -B_u^-1 B_q``."""
+    """The test of ``shape`` (:attr:`Shape.jacobi_test`, cached) and the q-gradient of its
+    measure (2n,), by Jacobi's formula ``d det B_u = det B_u tr(B_u^-1 dB_u)`` with the total
+    derivatives ``dB_u/dq_k = b''[e_j, e_qk] + b''[e_j, e_yl] dy_l/dq_k`` along the
+    equilibrium, ``dy_u(0)/dq = -B_u^-1 B_q`` (eqs. IVP_boundary_constr, DU): one integration
+    with second-order jets for the pairs of the ``n + 2`` shooting directions with themselves
+    and the ``2 n`` joints. The gradient of ``log |measure|`` is ``tr(B_u^-1 dB_u)``."""
     robot = shape.robot
     n, nq = robot.n, robot.dof
     nu = n + 2
@@ -239,13 +256,8 @@ def stability_gradient(shape: Shape) -> tuple[Stability, np.ndarray]:
                                   np.zeros(0), robot.max_step)
     Bu = b[:, 1:1 + nu]
     Z = -np.linalg.solve(Bu, b[:, 1 + nu:1 + M])  # d y_u(0) / dq
-    second = b[:, 1 + M:]
-    dB = np.empty((nu, nu, nq))
-    for j in range(nu):
-        H = np.column_stack([second[:, _pair_column(min(j, l), max(j, l), M)]
-                             for l in range(nu)])
-        G = np.column_stack([second[:, _pair_column(j, nu + k, M)] for k in range(nq)])
-        dB[:, j, :] = G + H @ Z
-    result = elastic_stability(shape)
+    second = b[:, 1 + M:][:, _pair_columns(nu, M)]  # (n+2) x nu x M
+    dB = second[:, :, nu:] + np.einsum("ijl,lk->ijk", second[:, :, :nu], Z)
     trace = np.einsum("ji,ijk->k", np.linalg.inv(Bu), dB)
-    return result, result.value * trace
+    test = shape.jacobi_test
+    return test, test.value * trace
