@@ -330,3 +330,61 @@ def test_gradient_matches_finite_differences_of_full_solves(robot, smooth_config
                      - robot.solve(q - dq, wrench, guess=shape).stability) / (2.0 * h)
         scale = max(np.linalg.norm(fd), 1e-3 * abs(test.value))  # torsion-free: grad 0
         assert np.linalg.norm(grad - fd) <= 1e-5 * scale
+
+
+# ----------------------------------------------------------------- the task
+def test_elastic_stability_task_objective_and_barrier(robot, smooth_configs):
+    from ctrqp.derivatives import kinematics_at
+    from ctrqp.tasks.stability import ElasticStability
+
+    shape = robot.solve(robot.q_from(*smooth_configs[0]), LOADS[1])
+    kin = kinematics_at(shape)
+    test, grad = stability.stability_gradient(shape)
+    task = ElasticStability(gain=2.0, minimum=0.1, barrier_gain=0.5)
+    ob = task.objective(kin)
+    np.testing.assert_allclose(ob.gradient, grad / test.value)  # grad log S
+    assert ob.gain == 2.0 and ob.value == test.value
+    ineq = task.inequality(kin, 0.5)
+    np.testing.assert_allclose(ineq.G, -grad[None, :])
+    np.testing.assert_allclose(ineq.h, [0.5 * (test.value - 0.1) / 0.5])
+    assert ineq.names == ("elastic_stability:minimum",)
+    assert ElasticStability(barrier=False).inequality(kin, 0.5) is None
+    assert ElasticStability(objective=False).objective(kin) is None
+
+
+@pytest.mark.parametrize("options", [{"gain": math.nan}, {"minimum": -0.1},
+                                     {"barrier_gain": 1.5}, {"adaptive": "yes"},
+                                     {"objective": False, "barrier": False}])
+def test_elastic_stability_task_rejects_bad_options(options):
+    from ctrqp.errors import TaskDefinitionError
+    from ctrqp.tasks.stability import ElasticStability
+
+    with pytest.raises(TaskDefinitionError):
+        ElasticStability(**options)
+
+
+def test_stability_scenario_plain_run_crosses_zero_and_stabilised_runs_do_not(monkeypatch):
+    from pathlib import Path
+
+    import ctrqp.tasks
+    from ctrqp.scenario import load_scenario
+    from ctrqp.tasks.stability import ElasticStability
+
+    monkeypatch.setattr(ctrqp.tasks, "ElasticStability", ElasticStability, raising=False)
+    monkeypatch.setattr(ctrqp.tasks, "__all__", [*ctrqp.tasks.__all__, "ElasticStability"])
+    scn = load_scenario(Path(__file__).resolve().parents[1] / "tasks" / "stability.toml")
+    start = scn.robot.solve(scn.q0, scn.wrench)
+    measures = {}
+    for name in ("tsgp", "tsgp_stable", "qp_barrier"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UnstableEquilibriumWarning)
+            result = scn.run(name)
+            shape, measure = start, []
+            for q in result.q:  # the run's branch: each step warm-started from the last
+                shape = scn.robot.solve(q, scn.wrench, guess=shape)
+                measure.append(shape.stability)
+        assert result.completed and result.position_error.max() < 1e-4
+        measures[name] = np.array(measure)
+    assert measures["tsgp"].min() < 0.0 < measures["tsgp"][0]  # through a bifurcation
+    assert measures["tsgp_stable"].min() > start.stability * 0.99
+    assert measures["qp_barrier"].min() > 0.1 - 1e-3  # the barrier holds the minimum
