@@ -39,12 +39,11 @@ class ElasticStability(Task):
                  adaptive=None, objective: bool = True, barrier: bool = True,
                  name: str = "elastic_stability") -> None:
         super().__init__(name=name)
-        try:
-            self.gain = float(gain)
-        except (TypeError, ValueError):
-            raise TaskDefinitionError(f"gain must be a number, got {gain!r}") from None
-        if not math.isfinite(self.gain):
-            raise TaskDefinitionError(f"gain must be finite, got {gain!r}")
+        if isinstance(gain, bool) or not isinstance(gain, (int, float)) or not math.isfinite(
+                gain):
+            raise TaskDefinitionError(f"ElasticStability gain must be a finite number, got "
+                                      f"{gain!r}")
+        self.gain = float(gain)
         self.minimum = check_positive(minimum, "ElasticStability minimum", allow_zero=True)
         self.barrier_gain = check_gain(barrier_gain, "ElasticStability barrier_gain")
         self.adaptive = _adaptive(adaptive)
