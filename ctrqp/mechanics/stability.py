@@ -81,17 +81,22 @@ class Stability:
         return self.index == 0
 
 
-def _scales(shape: Shape) -> np.ndarray:
-    """Symplectic scaling ``sqrt(stiffness / ell)`` of the canonical coordinates
-    ``[eta_x, eta_y, eta_z, psi_2..psi_n]`` (the count does not depend on it). With the
-    smallest stiffnesses (tube 1's) and ``ell`` the shortest of the robot's length and the
-    wavelengths ``1 / omega`` of the load and of the torsion-bending coupling, the
-    eigen-angles of ``W`` move at most about ``2 omega`` per metre."""
+def _wavenumber(shape: Shape) -> float:
+    """The largest of the wavenumbers (1/m) of the robot's length, of the tip load on tube 1
+    and of the torsion-bending coupling: the eigen-angles of ``W`` in the coordinates of
+    :func:`_scales` move by about ``2 omega`` per metre at most."""
     tp = shape.robot.tube_table
     force, moment = np.linalg.norm(shape.wrench[:3]), np.linalg.norm(shape.wrench[3:])
-    omega = max(1.0 / shape.length, math.sqrt(force / tp[0, 0]), moment / (2.0 * tp[0, 0]),
-                float(np.max(tp[:, 2] * np.sqrt(tp[:, 0] / tp[:, 1]))))
-    return np.sqrt(np.r_[tp[0, 0], tp[0, 0], tp[:, 1]] * omega)
+    return max(1.0 / shape.length, math.sqrt(force / tp[0, 0]), moment / (2.0 * tp[0, 0]),
+               float(np.max(tp[:, 2] * np.sqrt(tp[:, 0] / tp[:, 1]))))
+
+
+def _scales(shape: Shape) -> np.ndarray:
+    """Symplectic scaling ``sqrt(stiffness omega)`` of the canonical coordinates
+    ``[eta_x, eta_y, eta_z, psi_2..psi_n]`` with tube 1's stiffnesses (the smallest) and
+    ``omega`` of :func:`_wavenumber` (the count does not depend on it)."""
+    tp = shape.robot.tube_table
+    return np.sqrt(np.r_[tp[0, 0], tp[0, 0], tp[:, 1]] * _wavenumber(shape))
 
 
 def tube_ends(robot, q: np.ndarray) -> np.ndarray:
@@ -186,11 +191,15 @@ def _frames(shape: Shape, points: np.ndarray):
 
 
 def _sampled_frames(shape: Shape, samples: int, max_phase_step: float):
-    """Frames at ``samples`` arc lengths and the tube ends, the intervals subdivided until the
+    """Frames at ``samples`` arc lengths (more under large loads: at least
+    ``4 (n + 2) omega L / (3 pi)``, so that the ``n + 2`` angles moving at ``2 omega`` cannot
+    alias a phase step of ``3 pi / 2``) and the tube ends, the intervals subdivided until the
     phase of ``det W`` moves by at most ``max_phase_step`` between samples. Returns ``(B_u, X,
     P, mu_L, phase change from the first sample after s = 0 to the tip)``."""
-    points = np.union1d(np.linspace(0.0, shape.length, samples), tube_ends(shape.robot,
-                                                                           shape.q))
+    count = max(samples, math.ceil(4.0 * (shape.robot.n + 2) * _wavenumber(shape)
+                                   * shape.length / (3.0 * math.pi)))
+    points = np.union1d(np.linspace(0.0, shape.length, count), tube_ends(shape.robot,
+                                                                         shape.q))
     for _ in range(MAX_REFINEMENTS + 1):
         Bu, X, P, mu = _frames(shape, points)
         step = phase_steps(X[1:], P[1:])
