@@ -295,6 +295,30 @@ def test_cold_solve_snaps_through_folds_of_the_load_continuation():
     np.testing.assert_allclose(again[0], shape.y_u0, atol=1e-8)
 
 
+def test_find_equilibria_under_load_returns_the_snapped_equilibrium_first():
+    robot = paper_robot()
+    shapes = find_equilibria(robot, ISSUE_Q, ISSUE_W)
+    default = robot.solve(ISSUE_Q, ISSUE_W)
+    assert shapes[0].stable
+    np.testing.assert_allclose(shapes[0].y_u0, default.y_u0, atol=1e-9)
+    scale = np.r_[1.0, 1.0, 1.0, [1.0 / robot.tube_table[:, 0].sum()] * 2]
+    for i, a in enumerate(shapes):  # distinct
+        for b in shapes[i + 1:]:
+            assert np.abs(scale * (a.y_u0 - b.y_u0)).max() > 1e-6
+    assert [s.stable for s in shapes] == sorted((s.stable for s in shapes), reverse=True)
+
+
+def test_warm_start_past_a_fold_falls_back_to_the_cold_solve():
+    robot, c, ell_t = pendulum_robot(1.2 * math.pi / 2, 1e-6)
+    fold = predicted_fold(c, ell_t)
+    near = quiet_solve(robot, pendulum_q(robot, fold - 0.01),
+                       guess=sweep(robot)[0][-1])
+    assert near.stable and near.theta[-1, 0] < math.pi
+    beyond = quiet_solve(robot, pendulum_q(robot, fold + 0.05), guess=near)  # no branch here
+    assert beyond.residual <= 1e-10
+    assert abs(beyond.theta[-1, 0] - near.theta[-1, 0]) > 1.0  # it snapped
+
+
 @pytest.mark.parametrize("wrench", [[0.0, 0.0, -1e3, 0.0, 0.0, 0.0],
                                     [0.0, 0.0, 0.0, 0.0, 0.0, 1e2]])
 def test_convergence_error_reports_the_best_finite_residual_and_the_starts(wrench):

@@ -406,11 +406,11 @@ def solve_shape(robot, q, wrench=None, *, guess=None, check_stability: bool = Tr
     return shape
 
 
-def _distinct(robot, found: list, res) -> bool:
-    """Whether ``res`` is a new equilibrium: its scaled unknowns differ from every one in
-    ``found`` by more than 1e-6 1/m (the IVP from ``y_u(0)`` is unique)."""
+def _distinct(robot, known: list[np.ndarray], yu: np.ndarray) -> bool:
+    """Whether ``y_u(0) = yu`` starts a new equilibrium: its scaled unknowns differ from every
+    one in ``known`` by more than 1e-6 1/m (the IVP from ``y_u(0)`` is unique)."""
     scale = _unknown_scale(robot)
-    return all(np.max(np.abs(scale * (res[0] - other[0]))) > 1e-6 for other in found)
+    return all(np.max(np.abs(scale * (yu - other))) > 1e-6 for other in known)
 
 
 def find_equilibria(robot, q, wrench=None) -> list[Shape]:
@@ -425,41 +425,34 @@ def find_equilibria(robot, q, wrench=None) -> list[Shape]:
     """
     q = robot.check_q(q)
     w = check_wrench(wrench)
-    loaded = bool(np.any(w != 0.0))
     search = _Search()
-    found: list = []
-    methods: list[str] = []
+    shapes: list[Shape] = []
 
     def keep(res, method):
-        if _converged(res) and _distinct(robot, found, res):
-            found.append(res)
-            methods.append(method)
+        if _converged(res) and _distinct(robot, [s.y_u0 for s in shapes], res[0]):
+            shapes.append(_build(robot, q, w, res, method))
 
     try:
-        default = _solve(robot, q, w, None, search)
-        found.append((default.y_u0, default.residual, default.iterations, default.chord_matrix,
-                      None, default.rhs_evaluations, True))
-        methods.append(default.method)
+        shapes.append(_solve(robot, q, w, None, search))
     except ConvergenceError:
-        default = None
+        pass
     zero = np.zeros(robot.n + 2)
     keep(search.newton(robot, q, w, zero), "newton")
     for start in _restart_starts(robot, q, w, zero):
         keep(search.newton(robot, q, w, start, STEP_ITER, 8), "restarts")
-    if loaded:
+    if np.any(w != 0.0):
         unloaded: list = []
         for start in (zero, *_restart_starts(robot, q, np.zeros(6), zero)):
-            res = _newton(robot, q, np.zeros(6), start, STEP_ITER, 8)
-            if _converged(res) and _distinct(robot, unloaded, res):
+            res = search.newton(robot, q, np.zeros(6), start, STEP_ITER, 8, full=False)
+            if _converged(res) and _distinct(robot, [u[0] for u in unloaded], res[0]):
                 unloaded.append(res)
         for base in unloaded:
-            lam, res, prev, _ = _ramp(robot, q, w, base, 0.0, search)
-            results = iter([res]) if lam >= 1.0 else _beyond_fold(
-                robot, q, w, lam, res, prev, search, MAX_SNAPS, True)
-            for res in results:
-                keep(res, "snap-through" if lam < 1.0 else "continuation")
-    if not found:
+            lam, end, prev, _ = _ramp(robot, q, w, base, 0.0, search)
+            if lam >= 1.0:
+                keep(end, "continuation")
+                continue
+            for res in _beyond_fold(robot, q, w, lam, end, prev, search, MAX_SNAPS, True):
+                keep(res, "snap-through")
+    if not shapes:
         raise _failure(q, w, search)
-    shapes = [default if default is not None and i == 0 else _build(robot, q, w, res, method)
-              for i, (res, method) in enumerate(zip(found, methods, strict=True))]
     return sorted(shapes, key=lambda shape: not shape.stable)
