@@ -330,11 +330,8 @@ def test_convergence_error_reports_the_best_finite_residual_and_the_starts(wrenc
     assert err.starts > 10
     assert f"{err.starts} starts" in str(err)
     assert 0.0 <= err.load < 1.0  # how far the load continuation got
-    if wrench[2]:  # 1 kN: every full-load iterate overflows
-        assert err.residual == math.inf
-        assert f"reached {err.load:.3g} of the wrench" in str(err)
-    else:
-        assert 1e-10 < err.residual < math.inf
+    assert f"reached {err.load:.3g} of the wrench" in str(err)
+    assert 1e-10 < err.residual < math.inf
 
 
 # ----------------------------------------------------------------- the gradient

@@ -1,7 +1,7 @@
 """Benchmarks of the elastic stability (issue 11): the cost of the measure and of its gradient
-against the Hessian set, and a fuzz of cold solves, the solver without the snap-through and
-cold fallbacks (stages 0-4 of :mod:`ctrqp.mechanics.shooting`, the solver before them)
-against the full one, side by side in one run. Timings are single-threaded, best of 3 where
+against the Hessian set, and a fuzz of cold solves, the solver without the fallbacks (stages
+0-4 of :mod:`ctrqp.mechanics.shooting`, the solver before them) against the full one, side by
+side in one run. Timings are single-threaded, best of 3 where
 repeated; nothing here asserts a time.
 """
 
@@ -110,7 +110,7 @@ def random_start_equilibria(robot, q, w, starts: int, seed: int) -> int:
 def _fuzz_case(args):
     k, q, w, starts, seed = args
     robot = paper_robot()
-    before = _cold(robot, q, w, snap_through=False, check_stability=False)
+    before = _cold(robot, q, w, fallbacks=False, check_stability=False)
     after = _cold(robot, q, w)  # includes the stability test (the warning)
     shape = after[2]
     reference = (random_start_equilibria(robot, q, w, starts, seed + k)
@@ -124,7 +124,7 @@ def fuzz_cold_solves(samples: int = 2400, seed: int = 0, starts: int = 300,
                      workers: int = 1) -> dict:
     """Cold solves of ``samples`` random loaded configurations (joints within the paper's
     limits, tip force components within +-0.25 N, moments within +-5e-3 N m): the solver
-    without the snap-through and cold fallbacks ("before") and the full one ("after", with its
+    without the fallbacks of stages 5-7 ("before") and the full one ("after", with its
     stability test), failures and times side by side. Every configuration that fails either
     is searched by plain Newton from ``starts`` random starts: a failure "with an equilibrium"
     is one where that search converges."""
@@ -146,24 +146,26 @@ def fuzz_cold_solves(samples: int = 2400, seed: int = 0, starts: int = 300,
                                     "random_start_equilibria": int(ref[i])} for i in bad]}
 
     methods = [r[5] for r in rows if r[5] is not None]
+    fallbacks = {m: methods.count(m) for m in ("snap-through", "multistart")}
     result = {
         "samples": samples, "seed": seed, "random_starts": starts,
         "before": {"failures": failures(ok_b), "cold_ms": _stats(t_b * 1e3),
                    "p99_ms": float(np.percentile(t_b, 99) * 1e3)},
         "after": {"failures": failures(ok_a), "cold_ms": _stats(t_a * 1e3),
                   "p99_ms": float(np.percentile(t_a, 99) * 1e3),
-                  "snap_through": methods.count("snap-through"),
+                  "fallbacks": fallbacks,
                   "unstable": sum(1 for r in rows if r[6] is False)},
     }
     lines = [f"ctrqp fuzz of cold solves: {samples} loaded configurations (seed {seed}), "
              f"single thread; random-start Newton reference: {starts} starts"]
-    for key, label in (("before", "without snap-through (stages 0-4)"),
-                       ("after", "full solver (stages 0-6, stability test)")):
+    for key, label in (("before", "without fallbacks (stages 0-4)"),
+                       ("after", "full solver (stages 0-7, stability test)")):
         r = result[key]
         f = r["failures"]
         lines.append(f"{label:42} failures {f['count']:>4} ({f['with_equilibrium']} with an "
                      f"equilibrium)  cold median {r['cold_ms']['median']:.3g} ms, p99 "
                      f"{r['p99_ms']:.3g} ms, max {r['cold_ms']['max']:.3g} ms")
-    lines.append(f"full solver: {result['after']['snap_through']} solved by snap-through, "
-                 f"{result['after']['unstable']} unstable equilibria")
+    lines.append(f"full solver: {fallbacks['snap-through']} solved by snap-through, "
+                 f"{fallbacks['multistart']} by the multi-start, {result['after']['unstable']} "
+                 "unstable equilibria")
     return _emit(result, lines, json_path, quiet)

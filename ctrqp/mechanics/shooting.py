@@ -24,9 +24,11 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
    :data:`SNAP_TORSION`), preferring a stable landing, and the continuation goes on from
    there, up to :data:`MAX_SNAPS` folds. This is the equilibrium that the robot reaches when
    the load is applied slowly;
-6. after a warm start: the cold solve (stages 1-5 from ``y_u0 = 0``).
+6. after a warm start: the cold solve (stages 1-7 from ``y_u0 = 0``);
+7. cold: Newton from the :data:`MULTISTART` quasi-random starts of a Halton sequence in the
+   box :data:`MULTISTART_BOX`, the first stable equilibrium found, else the first found.
 
-Stages 5 and 6 run only where stages 0-4 fail, so every equilibrium those find is unchanged.
+Stages 5-7 run only where stages 0-4 fail, so every equilibrium those find is unchanged.
 
 If none converges, :class:`~ctrqp.errors.ConvergenceError` carries the smallest finite residual
 reached under the full load and the number of starts tried. A NaN residual is never taken as
@@ -337,9 +339,42 @@ def _snap_through(robot, q, w, yu, stall, search):
     return next(results, None)
 
 
-def _solve(robot, q, w, guess, search, *, snap_through: bool = True) -> Shape:
-    """Stages 0-6 (see the module notes; without ``snap_through`` only 0-4: the solver as it
-    was before stages 5 and 6) for validated inputs."""
+MULTISTART = 256
+"""Quasi-random starts of stage 7 (a Halton sequence, its first point, the centre, left out)."""
+
+MULTISTART_BOX = (12.0, 3.0, 0.07)
+"""Half-widths of the box of stage 7's starts around zero: ``u_1z(0)`` (1/m), ``u_iz(0)`` of
+tubes 2..n (1/m) and ``m_xy^b(0)`` (N m), the range of the equilibria that stages 0-5 miss."""
+
+
+def _multistart_starts(robot, count: int) -> np.ndarray:
+    """The first ``count`` points after the centre of the Halton sequence, mapped into the box
+    :data:`MULTISTART_BOX` (``count x (n + 2)``)."""
+    from scipy.stats import qmc
+
+    u1, ui, m = MULTISTART_BOX
+    box = np.r_[u1, np.full(robot.n - 1, ui), m, m]
+    points = qmc.Halton(d=robot.n + 2, scramble=False).random(count + 1)[1:]
+    return (2.0 * points - 1.0) * box
+
+
+def _multistart(robot, q, w, search):
+    """Stage 7: Newton from each start of :func:`_multistart_starts`; the first stable
+    equilibrium, else the first found, else ``None``."""
+    first = None
+    for start in _multistart_starts(robot, MULTISTART):
+        res = search.newton(robot, q, w, start, MAX_ITER, 8)
+        if not _converged(res):
+            continue
+        if _build(robot, q, w, res, "multistart").stable:
+            return res
+        first = res if first is None else first
+    return first
+
+
+def _solve(robot, q, w, guess, search, *, fallbacks: bool = True) -> Shape:
+    """Stages 0-7 (see the module notes; without ``fallbacks`` only 0-4: the solver as it was
+    before stages 5-7) for validated inputs."""
     yu = initial_guess(robot, guess)
     loaded = bool(np.any(w != 0.0))
     res = stall = None
@@ -360,11 +395,14 @@ def _solve(robot, q, w, guess, search, *, snap_through: bool = True) -> Shape:
     if not _converged(res):
         method = "scipy-root"
         res = _scipy_root(robot, q, w, yu, search)
-    if not _converged(res) and loaded and snap_through:
+    if not _converged(res) and loaded and fallbacks:
         method = "snap-through"
         res = _snap_through(robot, q, w, yu, stall, search)
-    if not _converged(res) and guess is not None and snap_through:
+    if not _converged(res) and guess is not None and fallbacks:
         return _solve(robot, q, w, None, search)  # stage 6: the cold solve
+    if not _converged(res) and fallbacks:
+        method = "multistart"
+        res = _multistart(robot, q, w, search)
     if not _converged(res):
         raise _failure(q, w, search)
     return _build(robot, q, w, res, method)
@@ -377,25 +415,26 @@ def _failure(q, w, search) -> ConvergenceError:
         f"no equilibrium found for q = {np.array2string(q, precision=6)}, wrench = "
         f"{np.array2string(w, precision=6)}: best finite scaled boundary residual "
         f"{search.best:.3g} 1/m (tolerance {TOLERANCE:g}) after {search.starts} starts of "
-        f"Newton, load continuation, restarts, SciPy root and snap-through{load}",
+        f"Newton, load continuation, restarts, SciPy root, snap-through and quasi-random "
+        f"multi-start{load}",
         residual=search.best, starts=search.starts, load=search.load, q=q, wrench=w)
 
 
 def solve_shape(robot, q, wrench=None, *, guess=None, check_stability: bool = True,
-                snap_through: bool = True) -> Shape:
+                fallbacks: bool = True) -> Shape:
     """Solve the BVP for joints ``q`` and tip wrench ``[F, L]``; see the module docstring.
 
     With ``check_stability`` (default) an elastically unstable solution raises an
     :class:`~ctrqp.errors.UnstableEquilibriumWarning` (the test costs about one Newton
-    iteration and is cached on the shape). ``snap_through=False`` stops after stage 4 (the
-    solver without the snap-through and cold fallbacks, for comparisons).
+    iteration and is cached on the shape). ``fallbacks=False`` stops after stage 4 (the
+    solver without the snap-through, cold and multi-start fallbacks, for comparisons).
     """
     q = robot.check_q(q)
     w = check_wrench(wrench)
     if (isinstance(guess, Shape) and guess.robot == robot and np.array_equal(guess.q, q)
             and np.array_equal(guess.wrench, w)):
         return guess  # the same problem: its solution
-    shape = _solve(robot, q, w, guess, _Search(), snap_through=snap_through)
+    shape = _solve(robot, q, w, guess, _Search(), fallbacks=fallbacks)
     if check_stability and not shape.stable:
         test = shape.jacobi_test
         warnings.warn(UnstableEquilibriumWarning(
@@ -404,6 +443,10 @@ def solve_shape(robot, q, wrench=None, *, guess=None, check_stability: bool = Tr
             f"negative eigenvalue(s) of the second variation, stability {test.value:.3g}"),
             stacklevel=3)
     return shape
+
+
+EQUILIBRIA_MULTISTART = 64
+"""Quasi-random starts (those of stage 7) that :func:`find_equilibria` tries."""
 
 
 def _distinct(robot, known: list[np.ndarray], yu: np.ndarray) -> bool:
@@ -420,8 +463,9 @@ def find_equilibria(robot, q, wrench=None) -> list[Shape]:
 
     Starts: the default cold solve (:func:`solve_shape`); Newton from ``y_u(0) = 0``; Newton
     from each start of the torsion sweep (:data:`RESTART_TORSION`, base moment sign flips)
-    around the load-predicted start; under load, continuation from every distinct unloaded
-    equilibrium of those starts, through folds (every landing of the first fold continued).
+    around the load-predicted start; the first :data:`EQUILIBRIA_MULTISTART` quasi-random
+    starts of stage 7; under load, continuation from every distinct unloaded equilibrium of
+    the first two kinds of starts, through folds (every landing of the first fold continued).
     """
     q = robot.check_q(q)
     w = check_wrench(wrench)
@@ -440,6 +484,8 @@ def find_equilibria(robot, q, wrench=None) -> list[Shape]:
     keep(search.newton(robot, q, w, zero), "newton")
     for start in _restart_starts(robot, q, w, zero):
         keep(search.newton(robot, q, w, start, STEP_ITER, 8), "restarts")
+    for start in _multistart_starts(robot, EQUILIBRIA_MULTISTART):
+        keep(search.newton(robot, q, w, start, MAX_ITER, 8), "multistart")
     if np.any(w != 0.0):
         unloaded: list = []
         for start in (zero, *_restart_starts(robot, q, np.zeros(6), zero)):
