@@ -45,9 +45,9 @@ from ctrqp.mechanics.shape import Shape
 __all__ = ["Stability", "elastic_stability", "stability_gradient"]
 
 MAX_PHASE_STEP = math.pi / 2
-"""Default largest change of the phase of ``det W`` between two samples; larger steps are subdivided
-(a crossing of ``-1`` would be missed only if the phase moved by more than ``2 pi`` minus
-this between samples)."""
+"""Default largest change of the phase of ``det W`` between two samples; larger steps are
+subdivided (a crossing of ``-1`` would be missed only if the phase moved by more than
+``2 pi`` minus this between samples)."""
 
 SAMPLES = 24
 """Default arc-length samples of the first try (evenly spaced, plus the tube ends)."""
