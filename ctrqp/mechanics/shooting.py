@@ -26,7 +26,8 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
    the load is applied slowly;
 6. after a warm start: the cold solve (stages 1-7 from ``y_u0 = 0``);
 7. cold: Newton from the :data:`MULTISTART` quasi-random starts of a Halton sequence in the
-   box :data:`MULTISTART_BOX`, the first stable equilibrium found, else the first found.
+   box :data:`MULTISTART_BOX` (a short line search, then a full one where the first pass came
+   close), the first stable equilibrium found, else the first found.
 
 Stages 5-7 run only where stages 0-4 fail, so every equilibrium those find is unchanged.
 
@@ -358,17 +359,28 @@ def _multistart_starts(robot, count: int) -> np.ndarray:
     return (2.0 * points - 1.0) * box
 
 
+MULTISTART_CLOSE = 1e-2
+"""Best residual (1/m) below which stage 7 makes its second pass."""
+
+
 def _multistart(robot, q, w, search):
-    """Stage 7: Newton from each start of :func:`_multistart_starts`; the first stable
-    equilibrium, else the first found, else ``None``."""
+    """Stage 7: Newton (line search of up to 8 halvings) from each start of
+    :func:`_multistart_starts` and, when none converged but some came within
+    :data:`MULTISTART_CLOSE`, again with up to 20 halvings; the first stable equilibrium, else
+    the first found, else ``None``."""
     first = None
-    for start in _multistart_starts(robot, MULTISTART):
-        res = search.newton(robot, q, w, start, MAX_ITER, 8)
-        if not _converged(res):
-            continue
-        if _build(robot, q, w, res, "multistart").stable:
-            return res
-        first = res if first is None else first
+    for halvings in (8, 20):
+        if halvings == 20 and not search.best < MULTISTART_CLOSE:
+            break
+        for start in _multistart_starts(robot, MULTISTART):
+            res = search.newton(robot, q, w, start, MAX_ITER, halvings)
+            if not _converged(res):
+                continue
+            if _build(robot, q, w, res, "multistart").stable:
+                return res
+            first = res if first is None else first
+        if first is not None:
+            break
     return first
 
 
