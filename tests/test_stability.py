@@ -314,8 +314,9 @@ def test_warm_start_past_a_fold_falls_back_to_the_cold_solve():
     near = quiet_solve(robot, pendulum_q(robot, fold - 0.01),
                        guess=sweep(robot)[0][-1])
     assert near.stable and near.theta[-1, 0] < math.pi
-    beyond = quiet_solve(robot, pendulum_q(robot, fold + 0.05), guess=near)  # no branch here
+    beyond = quiet_solve(robot, pendulum_q(robot, fold + 0.01), guess=near)  # no branch here
     assert beyond.residual <= 1e-10
+    assert beyond.method == "cold-fallback"
     assert abs(beyond.theta[-1, 0] - near.theta[-1, 0]) > 1.0  # it snapped
 
 

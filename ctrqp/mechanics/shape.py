@@ -40,7 +40,8 @@ class Shape:
         guess after a chord solve (:attr:`bc_jacobian` is always exact).
     method:
         How the solve converged: ``"chord"``, ``"newton"``, ``"continuation"``,
-        ``"restarts"``, ``"scipy-root"``, ``"snap-through"`` or ``"multistart"`` (see
+        ``"restarts"``, ``"scipy-root"``, ``"snap-through"``, ``"multistart"`` or
+        ``"cold-fallback"`` (a warm start that lost its branch; see
         :mod:`ctrqp.mechanics.shooting`).
 
     The elastic stability (:attr:`stability`, :attr:`stable`, :attr:`jacobi_test`) is computed

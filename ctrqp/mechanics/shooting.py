@@ -24,7 +24,8 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
    :data:`SNAP_TORSION`), preferring a stable landing, and the continuation goes on from
    there, up to :data:`MAX_SNAPS` folds. This is the equilibrium that the robot reaches when
    the load is applied slowly;
-6. after a warm start: the cold solve (stages 1-7 from ``y_u0 = 0``);
+6. after a warm start: the cold solve (stages 1-7 from ``y_u0 = 0``; method
+   ``"cold-fallback"``: the warm start's branch is lost);
 7. cold: Newton from the :data:`MULTISTART` quasi-random starts of a Halton sequence in the
    box :data:`MULTISTART_BOX` (a short line search, then a full one where the first pass came
    close), the first stable equilibrium found, else the first found.
@@ -42,6 +43,7 @@ distinct equilibrium found, stable ones first.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from collections.abc import Iterator, Sequence
@@ -410,8 +412,8 @@ def _solve(robot, q, w, guess, search, *, fallbacks: bool = True) -> Shape:
     if not _converged(res) and loaded and fallbacks:
         method = "snap-through"
         res = _snap_through(robot, q, w, yu, stall, search)
-    if not _converged(res) and guess is not None and fallbacks:
-        return _solve(robot, q, w, None, search)  # stage 6: the cold solve
+    if not _converged(res) and guess is not None and fallbacks:  # stage 6: the cold solve
+        return dataclasses.replace(_solve(robot, q, w, None, search), method="cold-fallback")
     if not _converged(res) and fallbacks:
         method = "multistart"
         res = _multistart(robot, q, w, search)
