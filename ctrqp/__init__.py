@@ -7,12 +7,14 @@ from ctrqp.errors import (
     ConfigurationError,
     ConvergenceError,
     CtrqpError,
+    CtrqpWarning,
     NoSolutionFound,
     RobotDefinitionError,
     ScenarioError,
     SimulationError,
     SolverNotAvailable,
     TaskDefinitionError,
+    UnstableEquilibriumWarning,
 )
 from ctrqp.robot import Robot, four_tube_robot, paper_robot, two_tube_robot
 from ctrqp.version import __version__
@@ -22,6 +24,7 @@ __all__ = [
     "ConfigurationError",
     "ConvergenceError",
     "CtrqpError",
+    "CtrqpWarning",
     "NoSolutionFound",
     "Robot",
     "RobotDefinitionError",
@@ -31,6 +34,7 @@ __all__ = [
     "SolverNotAvailable",
     "TaskDefinitionError",
     "Tube",
+    "UnstableEquilibriumWarning",
     "__version__",
     "four_tube_robot",
     "paper_robot",

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ctrqp.derivatives import Kinematics, kinematics_at
+from ctrqp.derivatives import Kinematics, kinematics_at, with_stability
 from ctrqp.description import RobotDescription
 from ctrqp.errors import ConfigurationError
 from ctrqp.mechanics.shape import Shape
@@ -70,18 +70,24 @@ class Configuration:
         """The tip position (m)."""
         return self.shape.tip_position
 
-    def kinematics(self, hessians: bool = False, points: Sequence[float] = ()) -> Kinematics:
+    def kinematics(self, hessians: bool = False, points: Sequence[float] = (), *,
+                   stability: bool = False) -> Kinematics:
         """Jacobians (and with ``hessians`` their q-derivatives) at the shape, with the body
-        points ``points`` (arc lengths, m).
+        points ``points`` (arc lengths, m) and, with ``stability``, the elastic stability
+        measure and its q-gradient (:func:`~ctrqp.derivatives.with_stability`).
 
         Computed once and cached: a request that asks for no more than a cached result (no
         Hessians where it has them, points among its points) returns that result.
         """
         wanted = sorted(float(s) for s in points)
-        for kin in self._cache:
+        for k, kin in enumerate(self._cache):
             if (kin.hessians or not hessians) and _covers(kin.points, wanted):
+                if stability and kin.stability_gradient is None:
+                    kin = self._cache[k] = with_stability(kin)
                 return kin
         kin = kinematics_at(self.shape, hessians=hessians, points=wanted)
+        if stability:
+            kin = with_stability(kin)
         self._cache = [kin, *self._cache][:CACHE_SIZE]
         return kin
 

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -42,13 +43,18 @@ import numpy as np
 from ctrqp.configuration import Configuration
 from ctrqp.description import JOINT_MARGIN, RobotDescription
 from ctrqp.errors import (
+    CompressiveLoadWarning,
     ConfigurationError,
     ConvergenceError,
     CtrqpError,
+    JointSpeedWarning,
     NoSolutionFound,
     SimulationError,
+    TargetReachWarning,
+    UnstableEquilibriumWarning,
 )
 from ctrqp.indices import INDICES
+from ctrqp.mechanics.loads import warn_compressive_load
 from ctrqp.recorder import Recorder, unit_direction
 from ctrqp.results import SimulationResult
 from ctrqp.scene.solids import Obstacle
@@ -265,23 +271,67 @@ def simulate(robot: RobotDescription, q0, trajectory: Trajectory | np.ndarray,
             raise SimulationError(msg, step=step, result=res) from exc
         return res
 
-    try:
-        cfg = Configuration(robot, q0, w)
-    except CtrqpError as exc:
-        return fail(0, f"the start configuration has no equilibrium: {exc}", exc)
-    rec.start_at(cfg)
-    with _progress(progress, len(path), f"{scenario}/{name}") as bar:
-        for k, target in enumerate(path.points):
-            t0 = time.perf_counter()
-            try:
-                retarget(stack, target)
-                step = control_step(cfg, stack, step_solver, dt)
-                cfg = step.configuration
-                rec.record(cfg, step.result, step.qdot, step.guard, target, stack, t0)
-            except CtrqpError as exc:
-                return fail(k, _reason(exc), exc)
-            bar.update(rec.rows["position_error"][-1])
-    return rec.finish()
+    with warnings.catch_warnings():  # suspect steps are recorded, and warned of once
+        warnings.simplefilter("ignore", UnstableEquilibriumWarning)
+        warnings.simplefilter("ignore", CompressiveLoadWarning)
+        try:
+            cfg = Configuration(robot, q0, w)
+        except CtrqpError as exc:
+            return fail(0, f"the start configuration has no equilibrium: {exc}", exc)
+        rec.start_at(cfg)
+        start = cfg.shape
+        with _progress(progress, len(path), f"{scenario}/{name}") as bar:
+            for k, target in enumerate(path.points):
+                t0 = time.perf_counter()
+                try:
+                    retarget(stack, target)
+                    step = control_step(cfg, stack, step_solver, dt)
+                    cfg = step.configuration
+                    rec.record(cfg, step.result, step.qdot, step.guard, target, stack, t0)
+                except CtrqpError as exc:
+                    return fail(k, _reason(exc), exc)
+                bar.update(rec.rows["position_error"][-1])
+    result = rec.finish()
+    warn_compressive_load(start, stacklevel=3)
+    _warn_suspect(result)
+    return result
+
+
+SUSPECT_FACTOR = 2.0
+"""A run warns when a step's target lay more than this many step reaches away, or when it
+applied joint velocities more than this many times their limits."""
+
+
+def _warn_suspect(result: SimulationResult) -> None:
+    """One warning per kind for a run whose results are suspect: elastically unstable
+    equilibria or snaps (:class:`~ctrqp.errors.UnstableEquilibriumWarning`), joint speeds far
+    beyond the stack's limits (:class:`~ctrqp.errors.JointSpeedWarning`), targets far
+    beyond one step's reach (:class:`~ctrqp.errors.TargetReachWarning`)."""
+    who = f"{result.controller} on {result.scenario}"
+    unstable = np.flatnonzero(result.stability_index > 0)
+    snaps = np.flatnonzero(result.snap)
+    if len(unstable) or len(snaps):
+        first = f", the first at step {unstable[0]}" if len(unstable) else ""
+        warnings.warn(UnstableEquilibriumWarning(
+            f"{who}: {len(unstable)} of {result.steps} steps on elastically unstable "
+            f"equilibria{first}; snap events at steps {snaps.tolist()}"), stacklevel=3)
+    fast = np.flatnonzero(result.speed_ratio > SUSPECT_FACTOR)
+    if len(fast):
+        k = int(np.argmax(result.speed_ratio))
+        warnings.warn(JointSpeedWarning(
+            f"{who}: joint velocities beyond {SUSPECT_FACTOR:g} times their limits at "
+            f"{len(fast)} step(s), up to {result.speed_ratio[k]:.3g} times at step {k} (the "
+            f"controller does not honour VelocityLimits; a QP or a limit-safe RR / TSGP "
+            f"does)"), stacklevel=3)
+    ratio = result.target_distance / result.step_reach
+    far = np.flatnonzero(ratio > SUSPECT_FACTOR)
+    if len(far):
+        k = int(far[np.argmax(ratio[far])])
+        warnings.warn(TargetReachWarning(
+            f"{who}: the trajectory moves beyond {SUSPECT_FACTOR:g} step reaches at {len(far)} "
+            f"step(s), the most {result.target_distance[k] * 1e3:.3g} mm at step {k} (reach "
+            f"{result.step_reach[k] * 1e3:.3g} mm): a finer trajectory or a longer dt"),
+            stacklevel=3)
 
 
 class _progress:

@@ -18,6 +18,7 @@ position Jacobian ``Jp = dp/dq`` is reported separately (``p-dot = v + omega x p
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -43,6 +44,11 @@ class Kinematics:
     Body points at arc lengths ``points`` (m,): ``point_positions`` (m x 3),
     ``point_rotations`` (m x 3 x 3), ``point_J`` (m x 6 x 2n), ``point_Jp`` (m x 3 x 2n) and
     with hessians ``point_dJ`` (m x 6 x 2n x 2n), ``point_dJp`` (m x 3 x 2n x 2n).
+
+    With the stability (:func:`with_stability`): ``stability`` (the measure of
+    :attr:`Shape.stability`), ``stability_index`` (negative eigenvalues of the second
+    variation) and ``stability_gradient`` (2n,, its q-gradient by propagation); otherwise
+    ``None``.
     """
 
     shape: Shape
@@ -62,6 +68,9 @@ class Kinematics:
     point_dJ: np.ndarray | None
     point_dJp: np.ndarray | None
     rhs_evaluations: int
+    stability: float | None = None
+    stability_index: int | None = None
+    stability_gradient: np.ndarray | None = None
 
     @property
     def q(self) -> np.ndarray:
@@ -251,3 +260,15 @@ def kinematics_at(shape: Shape, *, hessians: bool = False,
                       points=pts, point_positions=point_p, point_rotations=point_R,
                       point_J=point_J, point_Jp=point_Jp, point_dJ=point_dJ,
                       point_dJp=point_dJp, rhs_evaluations=int(evals))
+
+
+def with_stability(kin: Kinematics) -> Kinematics:
+    """``kin`` with the elastic stability measure of its shape, its index and its q-gradient
+    (:func:`ctrqp.mechanics.stability.stability_gradient`; the test is cached on the shape)."""
+    from ctrqp.mechanics.stability import stability_gradient
+
+    if kin.stability_gradient is not None:
+        return kin
+    test, grad = stability_gradient(kin.shape)
+    return dataclasses.replace(kin, stability=float(test.value), stability_index=int(test.index),
+                               stability_gradient=grad)

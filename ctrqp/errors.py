@@ -27,16 +27,52 @@ class ConvergenceError(CtrqpError, RuntimeError):
     Attributes
     ----------
     residual:
-        The scaled boundary residual (1/m) of the best iterate found, or ``inf``.
+        The smallest finite scaled boundary residual (1/m) reached under the full load, or
+        ``inf`` when no iterate stayed finite.
+    starts:
+        How many initial guesses the search tried (at any load; continuation increments
+        excluded).
+    load:
+        The largest fraction of the wrench under which the load continuation found an
+        equilibrium (``nan`` when not even the unloaded problem was solved).
     q, wrench:
         The inputs of the failed solve.
     """
 
-    def __init__(self, message: str, *, residual: float = float("inf"), q=None, wrench=None):
+    def __init__(self, message: str, *, residual: float = float("inf"), starts: int = 0,
+                 load: float = float("nan"), q=None, wrench=None):
         super().__init__(message)
         self.residual = float(residual)
+        self.starts = int(starts)
+        self.load = float(load)
         self.q = None if q is None else np.array(q, dtype=float)
         self.wrench = None if wrench is None else np.array(wrench, dtype=float)
+
+
+class CtrqpWarning(Warning):
+    """Base class of every ctrqp warning."""
+
+
+class UnstableEquilibriumWarning(CtrqpWarning, UserWarning):
+    """A solved equilibrium is elastically unstable: its second variation has negative
+    eigenvalues (:attr:`ctrqp.mechanics.Shape.stable` is ``False``), so the robot would snap
+    away from it under the slightest disturbance."""
+
+
+class CompressiveLoadWarning(CtrqpWarning, UserWarning):
+    """The tip force pushes the robot along its base axis far beyond the Euler buckling load
+    of a clamped-free column as long and as stiff as the whole extended robot: the model's
+    equilibria there are buckled or unstable, rarely what was meant."""
+
+
+class JointSpeedWarning(CtrqpWarning, UserWarning):
+    """A run applied joint velocities far beyond the velocity limits of its stack (a
+    controller that does not honour :class:`~ctrqp.tasks.VelocityLimits`)."""
+
+
+class TargetReachWarning(CtrqpWarning, UserWarning):
+    """A run asked the tip to move far more in one step than the step can reach (a
+    trajectory too coarse for its ``dt``, or a target far from the start)."""
 
 
 class TaskDefinitionError(CtrqpError, ValueError):

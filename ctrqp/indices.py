@@ -16,7 +16,10 @@ optimised index (``[metrics] index = "<name>"``). The built-in indices:
     ``rho = (R e3) x k`` (scenario 2; undefined without obstacles);
 ``oriented_cmi``
     oriented compliance (eq. compliance_definition) of ``Cp[:, :3]`` along the run's
-    compliance direction (scenario 3).
+    compliance direction (scenario 3);
+``stability``
+    the elastic stability measure of the equilibrium (:attr:`Shape.stability`: 1 for
+    straight torsion-free tubes, zero at a bifurcation, negative when unstable).
 """
 
 from __future__ import annotations
@@ -108,5 +111,11 @@ register_index(RecordedIndex("vmi_weighted", _vmi_weighted, r"weighted tip VMI $
 register_index(RecordedIndex("oriented_vmi", _oriented_vmi,
                              r"oriented body VMI $\mu^d_{v}$ (closest point)",
                              r"m (per unit $|\dot q|$)"))
+def _stability(kin: Kinematics, ctx: RecordContext) -> float:
+    return kin.shape.stability
+
+
 register_index(RecordedIndex("oriented_cmi", _oriented_cmi, r"oriented compliance $\mu^d_c$",
                              "m/N", sense="min"))
+register_index(RecordedIndex("stability", _stability, r"elastic stability $S$",
+                             "1 = straight, untwisted"))

@@ -21,8 +21,9 @@ entity path                         archetype          content
                                                        ``Jp``, rotation = its left singular
                                                        vectors ``U`` (det +1)
 ``<c>/metrics/position_error``      Scalars            ``|p - p_d|`` (m)
-``<c>/metrics/vmi`` ...             Scalars            ``vmi``, ``vmi_weighted``,
-                                                       ``oriented_vmi``, ``oriented_cmi``
+``<c>/metrics/vmi`` ...             Scalars            every registered index
+                                                       (:mod:`ctrqp.indices`): ``vmi``, ...,
+                                                       ``stability``
 ``<c>/metrics/obstacle_distance``   Scalars            signed distance (m), with obstacles
 ``<c>/joints/velocity``             Scalars            ``q-dot`` (2n series, named
                                                        ``alpha_1`` ... ``beta_n``)
@@ -31,6 +32,7 @@ entity path                         archetype          content
 ``<c>/solver/active``               Scalars            number of active rows / constraints
 ``<c>/solver/guard``                Scalars            fraction of the step the joint-space
                                                        guard kept (< 1: a guard event)
+``<c>/solver/snap``                 Scalars            1 at a snap event (branch jump)
 ==================================  =================  ======================================
 
 The file carries a default layout (:func:`ctrqp.blueprint.default_blueprint`): a tab per
@@ -53,6 +55,7 @@ from typing import Any
 import numpy as np
 
 from ctrqp.blueprint import default_blueprint
+from ctrqp.indices import INDICES
 from ctrqp.results import named_results
 
 __all__ = [
@@ -68,8 +71,9 @@ __all__ = [
 DEFAULT_ELLIPSOID_SCALE = 0.02
 """Half size (m) drawn per unit singular value of ``Jp`` (m per rad or m per m)."""
 
-METRICS = ("position_error", "vmi", "vmi_weighted", "oriented_vmi", "oriented_cmi",
-           "obstacle_distance")
+METRICS = ("position_error", *INDICES, "obstacle_distance")
+"""The series under ``<c>/metrics``: the position error, every registered index, the
+clearance."""
 
 
 def entity_name(controller: str) -> str:
@@ -147,6 +151,7 @@ def log_result(rec, result, *, obstacles=None, ellipsoid_scale: float = DEFAULT_
     rec.log(f"{base}/solver/time", rr.SeriesLines(names=["solve_time"]), static=True)
     rec.log(f"{base}/solver/active", rr.SeriesLines(names=["active"]), static=True)
     rec.log(f"{base}/solver/guard", rr.SeriesLines(names=["guard"]), static=True)
+    rec.log(f"{base}/solver/snap", rr.SeriesLines(names=["snap"]), static=True)
 
     tips = np.asarray(result.tip, dtype=float).reshape(-1, 3)
     for k in range(result.steps):
@@ -176,6 +181,7 @@ def log_result(rec, result, *, obstacles=None, ellipsoid_scale: float = DEFAULT_
             rec.log(f"{base}/solver/time", rr.Scalars(t))
         rec.log(f"{base}/solver/active", rr.Scalars(float(result.n_active[k])))
         rec.log(f"{base}/solver/guard", rr.Scalars(float(result.guard[k])))
+        rec.log(f"{base}/solver/snap", rr.Scalars(float(result.snap[k])))
     return base
 
 

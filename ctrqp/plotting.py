@@ -6,7 +6,8 @@
   top (equal aspect); with obstacles also the obstacle clouds, the paths of the backbone
   point closest to them (dotted, "closest point") and, in (B), backbones along the run;
 * (C) the scenario's index (label and unit from :mod:`ctrqp.indices`), (D) the position
-  error on a log scale and, with obstacles, (E) the clearance to the obstacles;
+  error on a log scale, with obstacles (E) the clearance to the obstacles, and last the
+  elastic stability measure with the snap events marked (unless it is the scenario's index);
 * one panel per controller of its joint velocities (rotations in rad/s, solid, left axis;
   translations in mm/s, dashed, right axis).
 
@@ -110,6 +111,18 @@ def _series(ax, items, styles, values, title: str, ylabel: str, *, log: bool = F
     ax.grid(alpha=0.3, which="both" if log else "major")
 
 
+def _stability(ax, items, styles, letter: str) -> None:
+    """The elastic stability measure per step, snap events marked with crosses."""
+    _series(ax, items, styles, lambda r: r.indices["stability"],
+            f"({letter}) elastic stability", "measure (1 = straight, untwisted)")
+    for (_, r), (_, color, _) in zip(items, styles, strict=True):
+        k = np.flatnonzero(r.snap) if r.steps else np.zeros(0, dtype=int)
+        if len(k):
+            ax.plot(_times(r)[k], r.indices["stability"][k], "x", color=color, ms=7,
+                    label="snap event")
+    ax.axhline(0.0, color="k", lw=0.7)
+
+
 def _joint_velocities(ax, name: str, r: SimulationResult, first: SimulationResult):
     """Draw one controller's joint velocities; returns the translation (right) axis."""
     ax_b = ax.twinx()
@@ -162,7 +175,8 @@ def plot_comparison(results, *, obstacles=None, title: str | None = None,
     styles = _styles(items)
     cloud = _cloud(obstacles)
     has_obs = any(r.has_obstacles for _, r in items)
-    ntop = 5 if has_obs else 4
+    show_stability = first.index_name != "stability"
+    ntop = 4 + has_obs + show_stability
     fig = Figure(figsize=(3.6 * ntop, 8.4), layout="constrained")
     FigureCanvasAgg(fig)
     rows = fig.add_gridspec(2, 1, height_ratios=[1.15, 1.0])
@@ -182,9 +196,11 @@ def plot_comparison(results, *, obstacles=None, title: str | None = None,
         _series(top[4], items, styles, lambda r: r.obstacle_distance * MM, "(E) clearance",
                 "mm")
         top[4].axhline(0.0, color="k", lw=0.7)
+    if show_stability:
+        _stability(top[-1], items, styles, "EF"[has_obs])
     right = [_joint_velocities(ax, name, r, first)
              for ax, (name, r) in zip(bottom, items, strict=True)]
-    _legend(fig, top[:2], "outside right upper", 1)
+    _legend(fig, [top[0], top[1], top[-1]], "outside right upper", 1)
     _legend(fig, [bottom[0], right[0]], "outside right lower", 1)
     fig.suptitle(title or f"{first.scenario}: {', '.join(k for k, _ in items)}")
     return fig

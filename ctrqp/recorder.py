@@ -3,7 +3,9 @@
 At every recorded state :class:`Recorder` stores the joints, the applied joint velocity, the
 tip and target, the position error, every registered index (:mod:`ctrqp.indices`), the
 obstacle clearance and the point of interest (the backbone point closest to the obstacles,
-:class:`~ctrqp.scene.CloudQuery`), the solver's report and the backbone.
+:class:`~ctrqp.scene.CloudQuery`), the elastic stability index and snap events (a change of
+the index from the previous state, or a warm-started solve that lost its branch), the
+solver's report and the backbone.
 
 The kinematics of a recorded state are asked for together with what the next step's stack
 needs (Hessians, body points), so the next :meth:`Solver.solve
@@ -21,14 +23,22 @@ import numpy as np
 
 from ctrqp.configuration import Configuration
 from ctrqp.indices import INDICES, RecordContext
-from ctrqp.results import STEP_FIELDS, SimulationResult
+from ctrqp.results import INT_FIELDS, STEP_FIELDS, SimulationResult
 from ctrqp.scene.queries import CloudQuery, clearance, merged_cloud
 from ctrqp.scene.solids import Obstacle
 from ctrqp.scene.trajectory import Trajectory
 from ctrqp.solvers.result import SolverResult
-from ctrqp.tasks import Task, stack_kinematics
+from ctrqp.tasks import Task, stack_kinematics, velocity_bounds
 
-__all__ = ["Recorder"]
+__all__ = ["BRANCH_LOST_METHODS", "REACH_FRACTION", "Recorder"]
+
+REACH_FRACTION = 0.05
+"""How far the tip can go in one step without velocity limits, as a fraction of the backbone
+length (beyond it the first-order step model is poor)."""
+
+BRANCH_LOST_METHODS = ("snap-through", "cold-fallback", "multistart")
+"""Solve methods (:attr:`Shape.method`) of a warm start that did not stay on its branch: a
+recorded step solved so is a snap event, as is one whose stability index changed."""
 
 
 class Recorder:
@@ -54,11 +64,24 @@ class Recorder:
         self.query = None if cloud is None else CloudQuery(cloud)
         self.rows: dict[str, list] = {name: [] for name in (*STEP_FIELDS, *INDICES)}
         self.jacobians: list[np.ndarray] = []
+        self.stability_index = 0
         self.start = time.perf_counter()
 
     def start_at(self, cfg: Configuration) -> None:
-        """Note the start configuration's tip."""
+        """Note the start configuration's tip, stability index and tip Jacobian."""
         self.result.tip0 = cfg.tip
+        self.stability_index = cfg.shape.jacobi_test.index
+        self.before = (cfg.tip, cfg.kinematics().Jp, cfg.shape.length)
+
+    def _reach(self, target: np.ndarray, bounds: np.ndarray) -> tuple[float, float]:
+        """``(distance of the target from the previous one -- the start tip for the first --,
+        step reach from the state before the step)``."""
+        _, Jp, length = self.before
+        tip = self.rows["target"][-1] if self.rows["target"] else self.result.tip0
+        reach = REACH_FRACTION * length
+        if np.all(np.isfinite(bounds)):
+            reach = min(reach, self.result.dt * float(np.linalg.norm(Jp, axis=0) @ bounds))
+        return float(np.linalg.norm(target - tip)), reach
 
     def record(self, cfg: Configuration, out: SolverResult, qdot: np.ndarray, guard: float,
                target: np.ndarray, stack: Sequence[Task], step_start: float) -> None:
@@ -72,6 +95,14 @@ class Recorder:
         row = self.rows
         for name, index in INDICES.items():
             row[name].append(index.compute(kin, ctx))
+        bounds = velocity_bounds(stack, len(qdot))
+        distance, reach = self._reach(np.asarray(target, dtype=float), bounds)
+        row["target_distance"].append(distance)
+        row["step_reach"].append(reach)
+        free = np.isinf(bounds)
+        row["speed_ratio"].append(0.0 if free.all() else
+                                  float(np.max(np.abs(qdot)[~free] / bounds[~free])))
+        self.before = (shape.tip_position, kin.Jp, shape.length)
         dist, s_min, p_min = clearance(shape, self.obstacles)
         tip = shape.tip_position
         row["q"].append(cfg.q.copy())
@@ -89,6 +120,11 @@ class Recorder:
         row["solve_time"].append(float(out.solve_time))
         row["alpha"].append(float(out.alpha))
         row["residual"].append(float(np.max(np.abs(out.residual))))
+        stability_index = shape.jacobi_test.index
+        row["stability_index"].append(stability_index)
+        row["snap"].append(int(stability_index != self.stability_index
+                               or shape.method in BRANCH_LOST_METHODS))
+        self.stability_index = stability_index
         row["step_time"].append(time.perf_counter() - step_start)
         if self.keep_shapes:
             self.result.backbones.append(shape.positions.copy())
@@ -101,7 +137,7 @@ class Recorder:
         shapes = {"q": (-1, nq), "qdot": (-1, nq), "tip": (-1, 3), "target": (-1, 3),
                   "closest_point": (-1, 3)}
         for name in STEP_FIELDS:
-            if name == "n_active":
+            if name in INT_FIELDS:
                 res.arrays[name] = np.array(self.rows[name], dtype=int)
             else:
                 res.arrays[name] = np.array(self.rows[name], dtype=float).reshape(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -13,11 +13,13 @@ import numpy as np
 
 from ctrqp.indices import index_names
 
-__all__ = ["STEP_FIELDS", "SimulationResult", "metrics_table", "named_results", "to_jsonable"]
+__all__ = ["INT_FIELDS", "STEP_FIELDS", "SimulationResult", "metrics_table", "named_results",
+           "to_jsonable"]
 
 STEP_FIELDS = ("q", "qdot", "tip", "target", "position_error", "obstacle_distance",
                "closest_point", "closest_arc_length", "n_active", "solve_time", "step_time",
-               "alpha", "residual", "guard")
+               "alpha", "residual", "guard", "stability_index", "snap", "target_distance",
+               "step_reach", "speed_ratio")
 """The per-step arrays every result has (the registered indices come on top)."""
 
 
@@ -33,7 +35,14 @@ class SimulationResult:
     (controller time, s), ``step_time`` (whole step, s), ``alpha`` (null-space gain the
     solver used, NaN if none), ``residual`` (solver's equality residual), ``guard`` (the
     fraction of the solver's step the joint-space guard kept: 1, or less at a guard event,
-    see :mod:`ctrqp.control`), and every
+    see :mod:`ctrqp.control`), ``stability_index`` (negative eigenvalues of the second
+    variation at the state: 0 on a stable equilibrium), ``snap`` (1 where the step jumped
+    branch: the index changed, or the warm-started solve lost its branch),
+    ``target_distance`` (m, from the previous target -- the start tip for the first -- to
+    the step's target: how far the trajectory moves), ``step_reach`` (m,
+    how far the tip can go in one step: a fraction of the backbone length, and with velocity
+    limits the tip travel they allow), ``speed_ratio`` (largest ``|q-dot_i|`` over its
+    velocity limit, 0 without limits), and every
     registered index (:mod:`ctrqp.indices`) in ``indices[name]``, also readable as an
     attribute (``result.vmi``). ``backbones`` (list of M x 3) and ``tip_jacobian``
     (k x 3 x 2n) feed the rerun recording. ``index_name`` names the scenario's optimised
@@ -135,6 +144,9 @@ class SimulationResult:
             "peak_joint_speed_step": int(np.argmax(self.joint_speed)),
             "mean_solve_time": _stat(np.mean, self.solve_time),
             "guard_events": int(np.count_nonzero(self.guard < 1.0)),
+            "min_stability": _stat(np.min, self.indices.get("stability", [])),
+            "unstable_steps": int(np.count_nonzero(self.stability_index > 0)),
+            "snap_events": int(np.count_nonzero(self.snap)),
         }
 
     def _labels(self) -> dict[str, Any]:
@@ -177,9 +189,9 @@ class SimulationResult:
                   error=d.get("error"), failed_step=d.get("failed_step"),
                   wall_time=float(d.get("wall_time", 0.0)), active=list(d.get("active", [])))
         for name in STEP_FIELDS:
-            res.arrays[name] = (np.array(d[name], dtype=int) if name == "n_active"
+            res.arrays[name] = (np.array(d[name], dtype=int) if name in INT_FIELDS and name in d
                                 else _floats(d[name]) if name in d
-                                else np.ones(len(d["q"])))  # guard: files of 0.1 had none
+                                else _OLD_DEFAULTS[name](len(d["q"])))
         res.indices = {name: _floats(d[name]) for name in index_names() if name in d}
         if "backbones" in d:
             res.backbones = [_floats(b) for b in d["backbones"]]
@@ -192,11 +204,21 @@ class SimulationResult:
         return cls.from_dict(json.loads(Path(path).read_text()))
 
 
+INT_FIELDS = ("n_active", "stability_index", "snap")
+"""The per-step fields stored as integers."""
+
+_OLD_DEFAULTS: dict[str, Callable[[int], np.ndarray]] = {
+    "guard": np.ones, "stability_index": lambda k: np.zeros(k, dtype=int),
+    "snap": lambda k: np.zeros(k, dtype=int), "target_distance": lambda k: np.full(k, np.nan),
+    "step_reach": lambda k: np.full(k, np.nan), "speed_ratio": np.zeros}
+"""Values of fields that files of earlier versions lack (0.1: no guard, no stability, no
+reach)."""
+
 _METRIC_KEYS = ("mean_position_error", "max_position_error", "final_position_error",
                 "min_index", "mean_index", "max_index", "min_vmi_weighted", "mean_vmi_weighted",
                 "min_obstacle_distance", "peak_joint_speed", "peak_rotation_speed",
                 "peak_translation_speed", "peak_joint_speed_step", "mean_solve_time",
-                "guard_events")
+                "guard_events", "min_stability", "unstable_steps", "snap_events")
 
 
 def _stat(fn, arr) -> float | None:
@@ -254,8 +276,8 @@ def metrics_table(metrics: dict[str, dict]) -> str:
     as ``ctrqp run`` and ``ctrqp compare`` print it."""
     cols = [("controller", 12), ("steps", 9), ("done", 5), ("mean err", 9), ("max err", 9),
             ("final err", 9), ("min index", 10), ("mean index", 10), ("min dist", 9),
-            ("peak |ω|", 9), ("peak |v|", 9), ("guard", 6), ("step ms", 8)]
-    units = ["", "", "", "mm", "mm", "mm", "", "", "mm", "rad/s", "mm/s", "steps", ""]
+            ("peak |ω|", 9), ("peak |v|", 9), ("guard", 6), ("snaps", 6), ("step ms", 8)]
+    units = ["", "", "", "mm", "mm", "mm", "", "", "mm", "rad/s", "mm/s", "steps", "", ""]
     head = " ".join(f"{c:<{w}}" if i == 0 else f"{c:>{w}}" for i, (c, w) in enumerate(cols))
     unit = " ".join(f"{u:<{w}}" if i == 0 else f"{u:>{w}}"
                     for i, (u, (_, w)) in enumerate(zip(units, cols, strict=True)))
@@ -268,6 +290,7 @@ def metrics_table(metrics: dict[str, dict]) -> str:
                _fmt(m["min_obstacle_distance"], 1e3, 2), _fmt(m["peak_rotation_speed"]),
                _fmt(m["peak_translation_speed"], 1e3),
                "-" if m.get("guard_events") is None else str(m["guard_events"]),
+               "-" if m.get("snap_events") is None else str(m["snap_events"]),
                _fmt(step_ms, 1.0, 1)]
         lines.append(" ".join(f"{v:<{w}}" if i == 0 else f"{v:>{w}}"
                               for i, (v, (_, w)) in enumerate(zip(row, cols, strict=True))))

@@ -13,11 +13,11 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ctrqp.derivatives import Kinematics, kinematics_at
+from ctrqp.derivatives import Kinematics, kinematics_at, with_stability
 from ctrqp.description import DEFAULT_MAX_STEP, ENDS_TOLERANCE, RobotDescription, Tube
 from ctrqp.errors import RobotDefinitionError
 from ctrqp.mechanics.shape import Shape
-from ctrqp.mechanics.shooting import solve_shape
+from ctrqp.mechanics.shooting import find_equilibria, solve_shape
 
 __all__ = ["DEFAULT_MAX_STEP", "ENDS_TOLERANCE", "PRESETS", "Robot", "Tube", "four_tube_robot",
            "paper_robot", "preset", "two_tube_robot"]
@@ -34,22 +34,38 @@ class Robot(RobotDescription):
     """
 
     def solve(self, q: ArrayLike, wrench: ArrayLike | None = None, *,
-              guess: Guess = None) -> Shape:
+              guess: Guess = None, check_stability: bool = True,
+              fallbacks: bool = True, prefer_stable: bool = True) -> Shape:
         """Solve the Cosserat-rod BVP (eqs. ode_kinematics .. boundary_definition) by shooting.
 
         ``wrench = [F, L]`` is the tip wrench in the world frame (N, N m). ``guess`` is a
         previous :class:`Shape` (or its ``y_u0``) to warm-start from; it selects the
         equilibrium branch to follow. Raises :class:`ConvergenceError` if no solution is found.
+        With ``check_stability`` an elastically unstable solution raises an
+        :class:`~ctrqp.errors.UnstableEquilibriumWarning`; ``fallbacks=False`` skips the
+        snap-through, cold and multi-start fallbacks (see :mod:`ctrqp.mechanics.shooting`).
+        A cold solve that finds an unstable equilibrium looks for a stable one unless
+        ``prefer_stable=False``.
         """
-        return solve_shape(self, q, wrench, guess=guess)
+        return solve_shape(self, q, wrench, guess=guess, check_stability=check_stability,
+                           fallbacks=fallbacks, prefer_stable=prefer_stable)
 
     def kinematics(self, q: ArrayLike, wrench: ArrayLike | None = None,
                    *, hessians: bool = False, points: Sequence[float] | None = None,
-                   guess: Guess = None) -> Kinematics:
+                   guess: Guess = None, stability: bool = False) -> Kinematics:
         """Shape, spatial Jacobian ``J``, compliance ``C`` (and with ``hessians`` their
-        q-derivatives) by derivative propagation (eqs. Jacob_derive, grad_J_C)."""
+        q-derivatives) by derivative propagation (eqs. Jacob_derive, grad_J_C); with
+        ``stability`` also ``kin.stability``, ``kin.stability_index`` and
+        ``kin.stability_gradient``."""
         shape = solve_shape(self, q, wrench, guess=guess)
-        return kinematics_at(shape, hessians=hessians, points=points)
+        kin = kinematics_at(shape, hessians=hessians, points=points)
+        return with_stability(kin) if stability else kin
+
+    def equilibria(self, q: ArrayLike, wrench: ArrayLike | None = None) -> list[Shape]:
+        """Every distinct equilibrium of ``q`` under ``wrench`` that a deterministic
+        multi-start finds, stable ones first, each with its :attr:`Shape.stability`
+        (:func:`ctrqp.mechanics.shooting.find_equilibria`)."""
+        return find_equilibria(self, q, wrench)
 
 
 NITI_E = 60e9

@@ -16,8 +16,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "regression.json"
 FIELDS = ("q", "tip", "position_error", "vmi_weighted", "oriented_vmi", "oriented_cmi",
-          "obstacle_distance")
-FILES = ("square", "obstacle", "load")
+          "obstacle_distance", "stability", "stability_index")
+FILES = ("square", "obstacle", "load", "stability")
 
 
 def capture(name: str, controller: str) -> dict:

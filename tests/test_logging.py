@@ -52,6 +52,9 @@ def synthetic(controller: str = "tsgp", steps: int = 7, *, obstacles: bool = Tru
     res.alpha = np.full(steps, 0.5)
     res.residual = np.zeros(steps)
     res.guard = np.where(k == 2, 0.5, 1.0)
+    res.stability = 0.2 - 0.05 * k
+    res.stability_index = (res.stability < 0).astype(int)
+    res.snap = np.diff(np.r_[0, res.stability_index]) != 0
     res.backbones = [np.column_stack([np.zeros(5), 0.001 * j * np.ones(5),
                                       np.linspace(0, 0.1, 5)]) for j in range(steps)]
     res.tip_jacobian = rng.normal(size=(steps, 3, 6)) * 0.05

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from ctrqp import ConvergenceError, Robot, paper_robot
+from ctrqp.errors import UnstableEquilibriumWarning
 
 try:
     from reference import reference_tip
@@ -472,7 +473,9 @@ def _branch(robot, alpha2_start, count=12):
 def test_several_equilibria_tube_2_rotated_by_pi():
     robot = paper_robot()
     q = robot.q_from([0.0, math.pi, 0.0], SNAP_GAMMA)
-    cold = robot.solve(q)
+    with pytest.warns(UnstableEquilibriumWarning):  # Newton from zero: the untwisted state
+        cold = robot.solve(q, fallbacks=False)
+    assert not cold.stable
     from_below = _branch(robot, 0.0)  # alpha_2 increasing to pi
     from_above = _branch(robot, 2.0 * math.pi)  # alpha_2 decreasing to pi (same robot pose)
     shapes = {"cold": cold, "from below": from_below, "from above": from_above}
@@ -491,6 +494,11 @@ def test_several_equilibria_tube_2_rotated_by_pi():
     # the cold solve (deterministic zero guess) reaches a third, untwisted equilibrium
     for shape in (from_below, from_above):
         assert np.linalg.norm(cold.tip_position - shape.tip_position) > 5e-3
+    # the default cold solve prefers a stable equilibrium: one of the two mirror ones
+    preferred = robot.solve(q)
+    assert preferred.stable and preferred.method == "stable-search"
+    assert min(np.linalg.norm(preferred.tip_position - s.tip_position)
+               for s in (from_below, from_above)) < 1e-9
     # warm starts follow the branch they are given
     for shape in (from_below, from_above):
         again = robot.solve(q, guess=shape)

@@ -40,7 +40,8 @@ def test_panels_labels_and_units(load_runs):
     titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
     assert titles[:4] == ["(A) top view", "(B) side view",
                           "(C) oriented compliance $\\mu^d_c$", "(D) position error"]
-    assert [t for t in titles[4:]] == [f"{c}: joint velocities" for c in ("rr", "tsgp", "qp")]
+    assert titles[4] == "(E) elastic stability"
+    assert titles[5:] == [f"{c}: joint velocities" for c in ("rr", "tsgp", "qp")]
     for prefix in ("(A)", "(B)"):
         ax = _titled(fig, prefix)
         assert ax.get_aspect() == 1.0 and ax.get_xlabel() == "x (mm)"
@@ -72,7 +73,7 @@ def test_a_single_run_has_no_empty_panels(load_runs, tmp_path):
     scn, results = load_runs
     fig = plot_comparison({"tsgp": results["tsgp"]}, obstacles=scn.obstacles)
     data_axes = [ax for ax in fig.axes if ax.get_title()]
-    assert len(data_axes) == 5 and all(ax.lines for ax in data_axes)
+    assert len(data_axes) == 6 and all(ax.lines for ax in data_axes)
     path = save_figure(fig, tmp_path / "one.png")
     assert path.read_bytes()[:4] == b"\x89PNG"
 
@@ -84,6 +85,7 @@ def test_obstacle_figure_has_clearance_in_its_own_panel(obstacle_run):
     assert clearance.get_title() == "(E) clearance" and clearance.get_ylabel() == "mm"
     assert any(list(ln.get_ydata()) == [0.0, 0.0] for ln in clearance.lines)  # zero line
     assert _titled(fig, "(D)").get_yscale() == "log"  # the zero line is not in the errors
+    assert _titled(fig, "(F)").get_title() == "(F) elastic stability"
     labels = _legend_labels(fig)
     assert {"obstacle", "closest point", "tsgp", "desired"} <= set(labels)
 

@@ -21,6 +21,7 @@ RECORDED = json.loads(DATA.read_text())
 CASES = [(name, c) for name, runs in RECORDED.items() for c in runs]
 
 
+@pytest.mark.filterwarnings("ignore::ctrqp.errors.UnstableEquilibriumWarning")  # stability.toml
 @pytest.mark.parametrize(("name", "controller"), CASES, ids=[f"{n}-{c}" for n, c in CASES])
 def test_shipped_file_runs_as_recorded(name, controller):
     expected = RECORDED[name][controller]

@@ -17,7 +17,7 @@ from ctrqp.scene import Cuboid, PointCloud
 from ctrqp.tasks import task_types
 
 TASKS = Path(__file__).resolve().parents[1] / "tasks"
-SHIPPED = ("square", "obstacle", "load")
+SHIPPED = ("square", "obstacle", "load", "stability")
 
 
 def minimal() -> dict:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import ctrqp
-from ctrqp.errors import NoSolutionFound, SimulationError
+from ctrqp.errors import NoSolutionFound, SimulationError, TargetReachWarning
 from ctrqp.scenario import load_scenario
 from ctrqp.simulation import SimulationResult, Trajectory, simulate
 from ctrqp.solvers import QP, RR, TSGP
@@ -139,7 +139,8 @@ def test_the_guard_keeps_every_step_in_the_joint_space(robot, start):
     scales it back (an event), the run goes on, the joints stay inside."""
     q0, p0 = start
     traj = Trajectory([p0 + np.array([0.0, 0.0, 0.5])] * 3)
-    res = simulate(robot, q0, traj, [TipPosition(), JointLimits(robot)], RR(limits=False))
+    with pytest.warns(TargetReachWarning, match="500 mm at step 0"):
+        res = simulate(robot, q0, traj, [TipPosition(), JointLimits(robot)], RR(limits=False))
     assert res.completed and res.metrics()["guard_events"] >= 1
     assert np.all(res.guard <= 1.0) and np.any(res.guard < 1.0)
     for q in res.q:

@@ -26,13 +26,14 @@ NEIGHBOUR = np.array([2e-3, 2e-4, 2e-3, 2e-4, 2e-3, 2e-4])
 """Joint offset of the warm-start neighbour (rad, m per joint pair): one control step's worth."""
 
 
-def _stats(values) -> dict:
+def stats(values) -> dict:
+    """Median, 10th and 90th percentiles and maximum of ``values``."""
     a = np.asarray(values, dtype=float)
     return {"median": float(np.median(a)), "p10": float(np.percentile(a, 10)),
             "p90": float(np.percentile(a, 90)), "max": float(a.max())}
 
 
-def _timed(fn: Callable, repeat: int = 3):
+def timed(fn: Callable, repeat: int = 3):
     """Best of ``repeat`` calls (the first warms caches) and the last result."""
     best = np.inf
     out = None
@@ -79,14 +80,14 @@ def reference_tip(robot, q, w, yu) -> np.ndarray:
 def _fk_case(args):
     q, w = args
     robot = paper_robot()
-    cold_t, cold = _timed(lambda: robot.solve(q, w))
+    cold_t, cold = timed(lambda: robot.solve(q, w))
     neighbour = robot.solve(q + NEIGHBOUR, w)
-    warm_t, warm = _timed(lambda: robot.solve(q, w, guess=neighbour))
+    warm_t, warm = timed(lambda: robot.solve(q, w, guess=neighbour))
     err = float(np.linalg.norm(warm.tip_position - reference_tip(robot, q, w, warm.y_u0)))
     return cold_t, warm_t, cold.rhs_evaluations, warm.rhs_evaluations, warm.iterations, err
 
 
-def _run(fn, cases, workers: int, quiet: bool, desc: str):
+def run_cases(fn, cases, workers: int, quiet: bool, desc: str):
     if workers <= 1:
         return [fn(c) for c in tqdm(cases, desc=desc, disable=quiet)]
     ctx = multiprocessing.get_context("spawn")
@@ -95,7 +96,7 @@ def _run(fn, cases, workers: int, quiet: bool, desc: str):
                          total=len(cases), desc=desc, disable=quiet))
 
 
-def _emit(result: dict, lines: list[str], json_path: str | None, quiet: bool) -> dict:
+def emit(result: dict, lines: list[str], json_path: str | None, quiet: bool) -> dict:
     if not quiet:
         print("\n".join(lines))
     if json_path:
@@ -109,13 +110,13 @@ def fk(samples: int = 100, seed: int = 0, json_path: str | None = None, quiet: b
     """Cold and warm-started shape solves over a fixed random set (half loaded), with the tip
     error against a SciPy DOP853 shooting reference."""
     cases = sample_configurations(samples, seed, loaded=True)
-    rows = _run(_fk_case, cases, workers, quiet, "bench fk")
+    rows = run_cases(_fk_case, cases, workers, quiet, "bench fk")
     cold, warm, ev_cold, ev_warm, iters, err = (np.array(c) for c in zip(*rows, strict=True))
     result = {
         "samples": samples, "seed": seed, "max_step": DEFAULT_MAX_STEP,
-        "cold_ms": _stats(cold * 1e3), "warm_ms": _stats(warm * 1e3),
-        "rhs_evaluations_cold": _stats(ev_cold), "rhs_evaluations_warm": _stats(ev_warm),
-        "warm_iterations": _stats(iters), "tip_error_m": _stats(err),
+        "cold_ms": stats(cold * 1e3), "warm_ms": stats(warm * 1e3),
+        "rhs_evaluations_cold": stats(ev_cold), "rhs_evaluations_warm": stats(ev_warm),
+        "warm_iterations": stats(iters), "tip_error_m": stats(err),
     }
     lines = [f"ctrqp bench fk: {samples} configurations (seed {seed}, half loaded), "
              f"max_step {DEFAULT_MAX_STEP * 1e3:g} mm, single thread",
@@ -128,7 +129,7 @@ def fk(samples: int = 100, seed: int = 0, json_path: str | None = None, quiet: b
         s: dict = result[key]  # type: ignore[assignment]
         lines.append(f"{label:24}" + "".join(f"{s[k]:>10.3g}" for k in ("median", "p10", "p90",
                                                                         "max")))
-    return _emit(result, lines, json_path, quiet)
+    return emit(result, lines, json_path, quiet)
 
 
 HESSIAN_COLUMNS = (
@@ -167,10 +168,10 @@ def _hessian_case(args):
         col_robot = paper_robot(max_step=setting if integrator == "rk4" else DEFAULT_MAX_STEP)
         col_shape = col_robot.solve(q, guess=base)
         if method == "dp":
-            t, res = _timed(lambda s=col_shape: kinematics_at(s, hessians=True))
+            t, res = timed(lambda s=col_shape: kinematics_at(s, hessians=True))
             dJ, dC, evals = res.dJ, res.dC, res.rhs_evaluations
         else:
-            t, res = _timed(lambda s=col_shape, i=integrator, r=setting: fd.paper_hessians(
+            t, res = timed(lambda s=col_shape, i=integrator, r=setting: fd.paper_hessians(
                 s, h=1e-6 if i == "rk4" else 1e-5, integrator=i, rtol=r),
                 repeat=3 if integrator == "rk4" else 1)
             _, _, dJ, dC, evals = res
@@ -187,8 +188,8 @@ def _table3(result: dict, rows: list) -> list[str]:
         t, ev, err = (np.array(v, dtype=float) for v in zip(*vals, strict=True))
         result["columns"][label] = {
             "method": method, "integrator": integrator, "setting": setting,
-            "configurations": len(vals), "time_ms": _stats(t * 1e3),
-            "rhs_evaluations": _stats(ev), "max_rel_error": float(err.max())}
+            "configurations": len(vals), "time_ms": stats(t * 1e3),
+            "rhs_evaluations": stats(ev), "max_rel_error": float(err.max())}
     for step in ("6mm", "3mm", "1.5mm"):
         dp = result["columns"][f"DP rk4 {step}"]["time_ms"]["median"]
         fdm = result["columns"][f"FD rk4 {step}"]["time_ms"]["median"]
@@ -228,23 +229,24 @@ def hessian(samples: int = 1000, seed: int = 0, json_path: str | None = None,
     qs = [robot.random_q(rng) for _ in range(samples)]
     jobs = [(q, HESSIAN_COLUMNS if k < subset else ()) for k, q in enumerate(qs)]
     t0 = time.perf_counter()
-    rows = [r for r in _run(_hessian_case, jobs, workers, quiet, "bench hessian") if r]
+    rows = [r for r in run_cases(_hessian_case, jobs, workers, quiet, "bench hessian") if r]
     wall = time.perf_counter() - t0
     t_fk, t_set, ev_set = (np.array(v, dtype=float) for v in zip(*[r["set"] for r in rows],
                                                                  strict=True))
     result = {"samples": samples, "solved": len(rows), "seed": seed,
               "subset": min(subset, len(rows)), "workers": workers, "wall_s": wall,
-              "hessian_set_ms": _stats(t_set * 1e3), "fk_warm_ms": _stats(t_fk * 1e3),
-              "hessian_set_rhs_evaluations": _stats(ev_set), "columns": {}}
-    hs = _stats(t_set * 1e3)
+              "hessian_set_ms": stats(t_set * 1e3), "fk_warm_ms": stats(t_fk * 1e3),
+              "hessian_set_rhs_evaluations": stats(ev_set), "columns": {}}
+    hs = stats(t_set * 1e3)
     lines = [f"ctrqp bench hessian: {len(rows)} random configurations (seed {seed}), "
              f"{workers} worker(s), wall {wall:.1f} s",
              f"Hessian set per control step (FK warm + J + C + dJ + dC, default grid, single "
              f"thread): median {hs['median']:.3g} ms, p10 {hs['p10']:.3g}, p90 {hs['p90']:.3g}"
-             f" (FK part median {_stats(t_fk * 1e3)['median']:.3g} ms)"]
+             f" (FK part median {stats(t_fk * 1e3)['median']:.3g} ms)"]
     if result["subset"]:
         lines += _table3(result, rows)
-    return _emit(result, lines, json_path, quiet)
+    return emit(result, lines, json_path, quiet)
 
 
-__all__ = ["fk", "hessian", "reference_tip", "sample_configurations"]
+__all__ = ["emit", "fk", "hessian", "reference_tip", "run_cases", "sample_configurations",
+           "stats", "timed"]

@@ -17,18 +17,40 @@ error, in one line ``ctrqp: error: ...`` before any work starts.
 
 from __future__ import annotations
 
+import sys
+import warnings
 from collections.abc import Sequence
 
 from ctrqp.cli.common import UsageError, error
 from ctrqp.cli.parser import build_parser
-from ctrqp.errors import ConfigurationError, CtrqpError, ScenarioError
+from ctrqp.errors import ConfigurationError, CtrqpError, CtrqpWarning, ScenarioError
 
 __all__ = ["build_parser", "main"]
+
+
+def _one_line_warnings(python_show):
+    """A ``warnings.showwarning`` that prints ctrqp's own warnings as one line
+    ``ctrqp: warning: ...`` and hands the others to ``python_show``."""
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        if issubclass(category, CtrqpWarning):
+            print(f"ctrqp: warning: {' '.join(str(message).split())} ({category.__name__})",
+                  file=sys.stderr if file is None else file)
+        else:
+            python_show(message, category, filename, lineno, file, line)
+
+    return show
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ctrqp`` console script; returns the exit status."""
     args = build_parser().parse_args(argv)
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warnings(warnings.showwarning)
+        return _run(args)
+
+
+def _run(args) -> int:
     try:
         return int(args.func(args) or 0)
     except (ScenarioError, ConfigurationError, UsageError) as exc:

@@ -9,8 +9,16 @@ from pathlib import Path
 from ctrqp.cli.common import announce_compile, check_output, progress, say, warm_up
 from ctrqp.results import to_jsonable
 
-__all__ = ["bench_endurance", "bench_fk", "bench_hessian", "bench_qp", "bench_scenarios",
-           "bench_step"]
+__all__ = [
+    "bench_endurance",
+    "bench_fk",
+    "bench_fuzz",
+    "bench_hessian",
+    "bench_qp",
+    "bench_scenarios",
+    "bench_stability",
+    "bench_step",
+]
 
 
 def _given(args, *names: str) -> dict:
@@ -50,6 +58,20 @@ def bench_hessian(args) -> int:
     from ctrqp import bench
 
     return _mechanics(args, bench.hessian, "workers", "subset")
+
+
+def bench_stability(args) -> int:
+    """``ctrqp bench stability``: :func:`ctrqp.bench.stability.bench_stability`."""
+    from ctrqp.bench import stability
+
+    return _mechanics(args, stability.bench_stability, "workers")
+
+
+def bench_fuzz(args) -> int:
+    """``ctrqp bench fuzz``: :func:`ctrqp.bench.stability.fuzz_cold_solves`."""
+    from ctrqp.bench import stability
+
+    return _mechanics(args, stability.fuzz_cold_solves, "workers", "starts")
 
 
 def bench_step(args) -> int:

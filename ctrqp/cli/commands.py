@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,7 @@ from ctrqp.cli.common import (
     say,
     warm_up,
 )
-from ctrqp.errors import CtrqpError
+from ctrqp.errors import CtrqpError, UnstableEquilibriumWarning
 from ctrqp.results import metrics_table, to_jsonable
 
 __all__ = ["cmd_compare", "cmd_info", "cmd_run"]
@@ -61,6 +62,7 @@ def _best_of(fn, repeat: int = 5) -> float:
 
 def cmd_info(args) -> int:
     from ctrqp import manipulability as mp
+    from ctrqp.mechanics.stability import elastic_stability
     from ctrqp.robot import preset
     from ctrqp.version import __version__
 
@@ -69,10 +71,13 @@ def cmd_info(args) -> int:
     announce_compile()
     wrench = np.r_[np.asarray(args.force, dtype=float), np.zeros(3)]
     shape = robot.solve(q, wrench)  # untimed: loads (or compiles) the numerical core
-    neighbour = robot.solve(q + np.tile([0.01, -2e-4], robot.n), wrench)
-    cold = _best_of(lambda: robot.solve(q, wrench))
-    warm = _best_of(lambda: robot.solve(q, wrench, guess=neighbour))
-    kin = robot.kinematics(q, wrench, guess=shape)
+    with warnings.catch_warnings():  # warned once, above
+        warnings.simplefilter("ignore", UnstableEquilibriumWarning)
+        neighbour = robot.solve(q + np.tile([0.01, -2e-4], robot.n), wrench)
+        cold = _best_of(lambda: robot.solve(q, wrench, check_stability=False))
+        warm = _best_of(lambda: robot.solve(q, wrench, guess=neighbour, check_stability=False))
+        test_time = _best_of(lambda: elastic_stability(shape))
+        kin = robot.kinematics(q, wrench, guess=shape)
     say(args, f"ctrqp {__version__} -- {robot.name} robot, tube 1 innermost")
     say(args, _tube_table(robot))
     say(args)
@@ -85,8 +90,13 @@ def cmd_info(args) -> int:
     print(f"  tip axis  = {np.round(shape.rotations[-1][:, 2], 5).tolist()}")
     print(f"  solve     = {shape.method}, {shape.iterations} iterations, residual "
           f"{shape.residual:.2e}")
+    test = shape.jacobi_test
+    print(f"  stability = {test.value:.4g} ({'stable' if test.stable else 'UNSTABLE'}: "
+          f"{test.index} negative eigenvalue(s) of the second variation; 1 = straight, "
+          "untwisted tubes, 0 = a bifurcation)")
     print(f"  timing    = cold solve {cold * 1e3:.3f} ms, warm solve from a neighbour one "
-          f"control step away {warm * 1e3:.3f} ms (best of 5 each, compiled core loaded)")
+          f"control step away {warm * 1e3:.3f} ms, stability test {test_time * 1e3:.3f} ms "
+          "(best of 5 each, compiled core loaded)")
     print(f"  tip VMI   = {mp.vmi(kin.Jp).value:.5g} (of Jp), oriented compliance along -z = "
           f"{mp.oriented_cmi(kin.Cp[:, :3], [0, 0, -1]).value:.4g} m/N")
     return 0

@@ -112,59 +112,60 @@ def _bench_json(sp) -> None:
     _common(sp)
 
 
-def _bench(sub) -> None:  # long: one parser per benchmark, each flag with its help
+def _benchmark(kinds, name: str, help_text: str, func, *, samples: int | None = None,
+               what: str = "random configurations", workers: str | None = None):
+    """One ``ctrqp bench NAME`` parser: ``--samples``/``--seed`` (when ``samples`` is its
+    default count), ``--workers`` (when ``workers`` says its default), ``--json``, the
+    common flags; returned for its own flags."""
+    sp = kinds.add_parser(name, help=help_text)
+    if samples is not None:
+        _sampled(sp, samples, what)
+    if workers is not None:
+        sp.add_argument("--workers", type=POSITIVE, default=None, metavar="W",
+                        help=f"processes (default {workers})")
+    _bench_json(sp)
+    sp.set_defaults(func=func)
+    return sp
+
+
+def _bench(sub) -> None:
     bench = sub.add_parser("bench", help="benchmarks (timings and success fractions, not "
                                          "tests)",
                            description="Benchmarks: timings side by side with a baseline in "
                                        "one run, success fractions of randomised cases.")
     kinds = bench.add_subparsers(dest="what", required=True, metavar="BENCHMARK",
                                  parser_class=_Parser)
-
-    fk = kinds.add_parser("fk", help="shape solves: cold, warm-started, with J and C")
-    _sampled(fk, 100, "random configurations")
-    fk.add_argument("--workers", type=POSITIVE, default=None, metavar="W",
-                    help="processes (default 1: timings without contention)")
-    _bench_json(fk)
-    fk.set_defaults(func=benchmarks.bench_fk)
-
-    hs = kinds.add_parser("hessian", help="the paper's Table 3: J, C, dJ, dC by derivative "
-                                          "propagation vs finite differences")
-    _sampled(hs, 1000, "random configurations")
-    hs.add_argument("--workers", type=POSITIVE, default=None, metavar="W",
-                    help="processes (default 2)")
+    alone = "1: timings without contention"
+    _benchmark(kinds, "fk", "shape solves: cold, warm-started, with J and C",
+               benchmarks.bench_fk, samples=100, workers=alone)
+    hs = _benchmark(kinds, "hessian", "the paper's Table 3: J, C, dJ, dC by derivative "
+                    "propagation vs finite differences", benchmarks.bench_hessian,
+                    samples=1000, workers="2")
     hs.add_argument("--subset", type=NON_NEGATIVE, default=None, metavar="K",
                     help="configurations that also run every Table 3 column and the error "
                          "against the reference (default 50; 0: none)")
-    _bench_json(hs)
-    hs.set_defaults(func=benchmarks.bench_hessian)
-
-    st = kinds.add_parser("step", help="one control step per solver (TSGP, each QP backend)")
-    _sampled(st, 100, "random configurations")
-    _bench_json(st)
-    st.set_defaults(func=benchmarks.bench_step)
-
-    sc = kinds.add_parser("scenarios", help="randomised cases of the shipped task files: "
-                                            "fractions that reach their goals")
-    _sampled(sc, 40, "cases per scenario")
+    _benchmark(kinds, "step", "one control step per solver (TSGP, each QP backend)",
+               benchmarks.bench_step, samples=100)
+    sc = _benchmark(kinds, "scenarios", "randomised cases of the shipped task files: "
+                    "fractions that reach their goals", benchmarks.bench_scenarios,
+                    samples=40, what="cases per scenario", workers="2")
     sc.add_argument("--tier", choices=("mild", "broad"), default="mild",
                     help="how far the cases stray from the shipped files (default mild)")
-    sc.add_argument("--workers", type=POSITIVE, default=None, metavar="W",
-                    help="processes (default 2)")
-    _bench_json(sc)
-    sc.set_defaults(func=benchmarks.bench_scenarios)
-
-    en = kinds.add_parser("endurance", help="the square repeated in one run: drift, joints, "
-                                            "step time, memory")
+    en = _benchmark(kinds, "endurance", "the square repeated in one run: drift, joints, "
+                    "step time, memory", benchmarks.bench_endurance)
     en.add_argument("--loops", type=POSITIVE, default=100, metavar="N",
                     help="how many times the square is repeated (default 100)")
-    _bench_json(en)
-    en.set_defaults(func=benchmarks.bench_endurance)
-
-    qp = kinds.add_parser("qp", help="QP backends on hard problems: failures, agreement, "
-                                     "time; cost of soft rows and priority levels")
-    _sampled(qp, 200, "random problems")
-    _bench_json(qp)
-    qp.set_defaults(func=benchmarks.bench_qp)
+    _benchmark(kinds, "stability", "cost of the elastic stability measure and its gradient "
+               "against the Hessian set", benchmarks.bench_stability, samples=100,
+               what="random configurations (half loaded)", workers=alone)
+    fz = _benchmark(kinds, "fuzz", "cold solves of random loaded configurations: failures "
+                    "with and without the fallback stages", benchmarks.bench_fuzz,
+                    samples=2400, what="random loaded configurations", workers="1")
+    fz.add_argument("--starts", type=POSITIVE, default=None, metavar="K",
+                    help="random Newton starts of the reference search (default 300)")
+    _benchmark(kinds, "qp", "QP backends on hard problems: failures, agreement, time; cost "
+               "of soft rows and priority levels", benchmarks.bench_qp, samples=200,
+               what="random problems")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -2,11 +2,15 @@
 
 :mod:`~ctrqp.mechanics.core` is the numba core (segments, right-hand side, RK4, boundary
 residual), :mod:`~ctrqp.mechanics.jets` its second-order Taylor arithmetic,
-:mod:`~ctrqp.mechanics.shooting` the robust shooting solver and
-:mod:`~ctrqp.mechanics.shape` the solved :class:`Shape`.
+:mod:`~ctrqp.mechanics.shooting` the robust shooting solver (its stages in
+:mod:`~ctrqp.mechanics.stages` and :mod:`~ctrqp.mechanics.folds`),
+:mod:`~ctrqp.mechanics.shape` the solved :class:`Shape` and
+:mod:`~ctrqp.mechanics.stability` its elastic stability (the Jacobi test).
 """
 
 from ctrqp.mechanics.shape import Shape
-from ctrqp.mechanics.shooting import solve_shape
+from ctrqp.mechanics.shooting import find_equilibria, solve_shape
+from ctrqp.mechanics.stability import Stability, elastic_stability, stability_gradient
 
-__all__ = ["Shape", "solve_shape"]
+__all__ = ["Shape", "Stability", "elastic_stability", "find_equilibria", "solve_shape",
+           "stability_gradient"]

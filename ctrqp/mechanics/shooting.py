@@ -16,212 +16,226 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
    near elastic instabilities Newton from zero can stall, and under load the branch
    followed from the unloaded shape can end at a fold (snap-through) before the full load
    while another equilibrium exists;
-4. SciPy ``root(method="hybr")`` with the exact Jacobian.
+4. SciPy ``root(method="hybr")`` with the exact Jacobian;
+5. under load, continuation through folds (snap-through, :mod:`ctrqp.mechanics.folds`):
+   where the load continuation of stage 2 stalls at a fold of its branch (a singular
+   ``B_u``), Newton restarts slightly beyond it from the fold state displaced along the
+   critical mode (the singular vector of ``B_u``; first in the direction the state was
+   moving), preferring a stable landing, and the continuation goes on from there, up to
+   ``MAX_SNAPS`` folds. This is the equilibrium that the robot reaches when the load is
+   applied slowly;
+6. after a warm start: the cold solve (stages 1-7 from ``y_u0 = 0``; method
+   ``"cold-fallback"``: the warm start's branch is lost);
+7. cold: Newton from the ``MULTISTART`` quasi-random starts of a Halton sequence in the box
+   ``MULTISTART_BOX`` (a short line search, then a full one where the first pass came
+   close), the first stable equilibrium found, else the first found;
+8. a cold solve that found an unstable equilibrium looks for a stable one: Newton from the
+   torsion sweep around it and from the starts of stage 7; the first stable equilibrium
+   (method ``"stable-search"``), else the unstable one (with the warning).
 
-If none converges, :class:`~ctrqp.errors.ConvergenceError` carries the best residual. A NaN
-residual is never taken as converged.
+Stages 5-7 run only where stages 0-4 fail, and stage 8 only where they found an unstable
+equilibrium, so every stable equilibrium those find is unchanged.
+
+If none converges, :class:`~ctrqp.errors.ConvergenceError` carries the smallest finite residual
+reached under the full load and the number of starts tried. A NaN residual is never taken as
+converged. A solved equilibrium that is elastically unstable (:attr:`Shape.stable`) raises an
+:class:`~ctrqp.errors.UnstableEquilibriumWarning`.
+
+:func:`find_equilibria` runs every start of a deterministic multi-start and returns each
+distinct equilibrium found, stable ones first.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import dataclasses
+import math
+import warnings
 
 import numpy as np
-import scipy.optimize
 
-from ctrqp.errors import ConfigurationError, ConvergenceError
-from ctrqp.mechanics import core
+from ctrqp.errors import ConvergenceError, UnstableEquilibriumWarning
+from ctrqp.mechanics.folds import (
+    MAX_SNAPS,
+    MULTISTART,
+    beyond_fold,
+    multistart,
+    multistart_starts,
+    snap_through,
+)
+from ctrqp.mechanics.loads import warn_compressive_load
 from ctrqp.mechanics.shape import Shape
+from ctrqp.mechanics.stages import (
+    MAX_ITER,
+    STEP_ITER,
+    TOLERANCE,
+    Search,
+    build,
+    check_wrench,
+    chord,
+    continuation,
+    converged,
+    initial_guess,
+    ramp,
+    restart_starts,
+    restarts,
+    scipy_root,
+    unknown_scale,
+)
 
-TOLERANCE = 1e-10
-"""Convergence threshold on the max-norm of the scaled boundary residual (1/m)."""
+__all__ = ["TOLERANCE", "check_wrench", "find_equilibria", "solve_shape"]
 
-MAX_ITER = 30
-"""Newton iterations of a direct solve (line search: up to 20 halvings)."""
-
-STEP_ITER = 10
-"""Newton iterations of one continuation increment (line search: up to 6 halvings): an
-increment that needs more is halved instead."""
-
-
-def check_wrench(wrench: Sequence[float] | np.ndarray | None) -> np.ndarray:
-    """The tip wrench ``[F, L]`` as a float array (zeros for ``None``)."""
-    if wrench is None:
-        return np.zeros(6)
-    arr = np.asarray(wrench, dtype=np.float64)
-    if arr.shape != (6,):
-        raise ConfigurationError(f"wrench must be [Fx, Fy, Fz, Lx, Ly, Lz], got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ConfigurationError(f"wrench must be finite, got {arr}")
-    return arr
-
-
-def initial_guess(robot, guess) -> np.ndarray:
-    """``y_u(0)`` to start from: a previous shape's, an explicit vector, or zeros."""
-    nu = robot.n + 2
-    if guess is None:
-        return np.zeros(nu)
+def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
+           prefer_stable: bool = True) -> Shape:
+    """Stages 0-7 (see the module notes; without ``fallbacks`` only 0-4: the solver as it was
+    before stages 5-7) for validated inputs."""
+    yu = initial_guess(robot, guess)
+    loaded = bool(np.any(w != 0.0))
+    res = stall = None
+    method = "chord"
     if isinstance(guess, Shape):
-        if guess.robot.n != robot.n:
-            raise ConfigurationError("guess shape belongs to a robot with another tube count")
-        return guess.y_u0.copy()
-    arr = np.asarray(guess, dtype=np.float64)
-    if arr.shape != (nu,) or not np.all(np.isfinite(arr)):
-        raise ConfigurationError(f"guess y_u0 must be {nu} finite numbers, got {arr}")
-    return arr
+        search.starts += 1
+        res = search.record(chord(robot, q, w, yu, guess.chord_matrix))
+    if not converged(res):
+        method = "newton"
+    if not converged(res) and (guess is not None or not loaded):
+        res = search.newton(robot, q, w, yu)
+    if not converged(res) and loaded:
+        method = "continuation"
+        res, stall = continuation(robot, q, w, yu, search)
+    if not converged(res):
+        method = "restarts"
+        res = restarts(robot, q, w, yu, search)
+    if not converged(res):
+        method = "scipy-root"
+        res = scipy_root(robot, q, w, yu, search)
+    if not converged(res) and loaded and fallbacks:
+        method = "snap-through"
+        res = snap_through(robot, q, w, yu, stall, search)
+    if not converged(res) and guess is not None and fallbacks:  # stage 6: the cold solve
+        return dataclasses.replace(_solve(robot, q, w, None, search), method="cold-fallback")
+    if not converged(res) and fallbacks:
+        method = "multistart"
+        res = multistart(robot, q, w, search)
+    if not converged(res):
+        raise _failure(q, w, search)
+    shape = build(robot, q, w, res, method)
+    if guess is None and fallbacks and prefer_stable and not shape.stable:
+        return _prefer_stable(robot, q, w, shape, search)
+    return shape
 
 
-def _newton(robot, q, w, yu, max_iter=MAX_ITER, max_halvings=20):
-    try:
-        return core.newton(robot.tube_table, q, w, yu, robot.max_step, TOLERANCE, max_iter,
-                           max_halvings)
-    except np.linalg.LinAlgError:  # singular B_u inside numba's LAPACK call
-        return None
+def _prefer_stable(robot, q, w, shape: Shape, search) -> Shape:
+    """Stage 8, for a cold solve that found an unstable equilibrium: Newton from the torsion
+    sweep around it and from the multi-start's starts; the first stable equilibrium found
+    (method ``"stable-search"``), else ``shape``."""
+    starts = (*restart_starts(robot, q, w, shape.y_u0), *multistart_starts(robot, MULTISTART))
+    for start in starts:
+        res = search.newton(robot, q, w, start, MAX_ITER, 8)
+        if converged(res):
+            found = build(robot, q, w, res, "stable-search")
+            if found.stable:
+                return found
+    return shape
 
 
-def _equilibrium_guess(robot, q, w, yu, tip):
-    """Predict ``y_u(0)`` under load ``w`` from global equilibrium of the robot with tip ``tip``.
+def _failure(q, w, search) -> ConvergenceError:
+    load = ("" if math.isnan(search.load) or search.load >= 1.0 else
+            f"; the load continuation reached {search.load:.3g} of the wrench")
+    return ConvergenceError(
+        f"no equilibrium found for q = {np.array2string(q, precision=6)}, wrench = "
+        f"{np.array2string(w, precision=6)}: best finite scaled boundary residual "
+        f"{search.best:.3g} 1/m (tolerance {TOLERANCE:g}) after {search.starts} starts of "
+        f"Newton, load continuation, restarts, SciPy root, snap-through and quasi-random "
+        f"multi-start{load}",
+        residual=search.best, starts=search.starts, load=search.load, q=q, wrench=w)
 
-    The internal moment at the base is ``m(0) = L + p_tip x F`` (world frame); its body-frame
-    bending part is ``m_xy^b(0)`` and its axial part ``G sum J_i u_iz(0)``.
+
+def solve_shape(robot, q, wrench=None, *, guess=None, check_stability: bool = True,
+                fallbacks: bool = True, prefer_stable: bool = True) -> Shape:
+    """Solve the BVP for joints ``q`` and tip wrench ``[F, L]``; see the module docstring.
+
+    A compressive tip force far beyond the Euler load of the extended robot raises a
+    :class:`~ctrqp.errors.CompressiveLoadWarning`. With ``check_stability`` (default) an
+    elastically unstable solution raises an
+    :class:`~ctrqp.errors.UnstableEquilibriumWarning` (the test costs about one Newton
+    iteration and is cached on the shape). ``fallbacks=False`` stops after stage 4 (the
+    solver without the snap-through, cold and multi-start fallbacks, for comparisons).
+    ``prefer_stable=False`` returns the first equilibrium a cold solve finds, stable or not
+    (no stage 8).
     """
-    n = robot.n
-    a = q[0] - q[1] * yu[0]
-    c, s_ = np.cos(a), np.sin(a)
-    R0 = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
-    m = R0.T @ (w[3:] + np.cross(tip, w[:3]))
-    gj = robot.tube_table[:, 1]
-    out = yu.copy()
-    out[:n] += (m[2] - gj @ yu[:n]) / gj.sum()
-    out[n:] = m[:2]
-    return out
-
-
-CHORD_ITER = 6
-"""Chord iterations tried on a warm start before Newton."""
-
-
-def _chord(robot, q, w, yu, B):
-    """Chord iterations from a neighbouring shape's ``B_u``, packed like a Newton result (the
-    matrix kept is ``B``); ``None`` when they do not converge fast."""
-    try:
-        out = core.chord(robot.tube_table, q, w, yu, B, robot.max_step, TOLERANCE, CHORD_ITER)
-    except np.linalg.LinAlgError:  # singular B
-        return None
-    yu, residual, iterations, path, evals, ok = out
-    return (yu, residual, iterations, B, path, evals, ok) if ok else None
-
-
-def _continuation(robot, q, w, yu):
-    """Ramp the wrench from 0 to ``w`` with equilibrium predictors; the Newton result at full
-    load or ``None``."""
-    res = _newton(robot, q, np.zeros(6), yu)
-    if res is None or not res[6]:
-        return None
-    lam, dlam = 0.0, 1.0
-    evals = res[5]
-    while lam < 1.0:
-        target = min(1.0, lam + dlam)
-        trial = _newton(robot, q, target * w,
-                        _equilibrium_guess(robot, q, target * w, res[0], res[4][-1, 10:13]),
-                        STEP_ITER, 6)
-        if trial is not None and trial[6]:
-            evals += trial[5]
-            lam, res = target, trial
-            dlam = min(2.0 * dlam, 1.0)
-        else:
-            dlam *= 0.5
-            if dlam < 1.0 / 1024:
-                return None
-    return (*res[:5], evals, True)
-
-
-RESTART_TORSION = (-2.0, 2.0, -4.0, 4.0, -6.0, 6.0, -8.0, 8.0, -10.0, 10.0)
-"""Offsets (1/m) of ``u_1z(0)`` tried by :func:`_restarts`, smallest first."""
-
-
-def _restarts(robot, q, w, yu):
-    """Newton from a deterministic sweep around the equilibrium-predicted ``y_u(0)``.
-
-    Near an elastic instability Newton from ``y_u0`` can stall in a local minimum of the
-    residual; under load the branch followed from the unloaded solution can end at a fold
-    before the full load while another equilibrium exists, typically one where the long
-    transmission of tube 1 stores a large twist. The sweep offsets ``u_1z(0)``
-    (``RESTART_TORSION``) and flips the signs of the predicted base bending moment.
-    """
-    base = _newton(robot, q, np.zeros(6), yu) if np.any(w != 0.0) else None
-    start = yu if base is None or not base[6] else _equilibrium_guess(
-        robot, q, w, base[0], base[4][-1, 10:13])
-    n = robot.n
-    flips = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)) if np.any(start[n:]) else (
-        (1.0, 1.0),)
-    for du in RESTART_TORSION:
-        for sx, sy in flips:
-            trial = start.copy()
-            trial[0] += du
-            trial[n] *= sx
-            trial[n + 1] *= sy
-            res = _newton(robot, q, w, trial, STEP_ITER, 8)
-            if res is not None and res[6]:
-                return res
-    return None
-
-
-def _scipy_root(robot, q, w, yu):
-    tp, max_step = robot.tube_table, robot.max_step
-    nu = robot.n + 2
-    S1 = core.unknown_seeds(robot.n)
-
-    def fun(y):
-        r, Bu, norm, _, _, _ = core.boundary_residual(tp, q, w, y, S1, np.zeros(0), max_step)
-        if not np.isfinite(norm):
-            return np.full(nu, 1e6), np.eye(nu)
-        return r, Bu
-
-    sol = scipy.optimize.root(fun, yu, jac=True, method="hybr", options={"xtol": 1e-14})
-    # polish with Newton so that the result meets the tolerance and carries the path
-    res = _newton(robot, q, w, sol.x)
-    if res is not None and res[6]:
-        return res
-    return None
-
-
-def solve_shape(robot, q, wrench=None, *, guess=None) -> Shape:
-    """Solve the BVP for joints ``q`` and tip wrench ``[F, L]``; see the module docstring."""
     q = robot.check_q(q)
     w = check_wrench(wrench)
     if (isinstance(guess, Shape) and guess.robot == robot and np.array_equal(guess.q, q)
             and np.array_equal(guess.wrench, w)):
         return guess  # the same problem: its solution
-    yu = initial_guess(robot, guess)
-    loaded = bool(np.any(w != 0.0))
-    best = np.inf
-    res = None
-    method = "chord"
-    if isinstance(guess, Shape):
-        res = _chord(robot, q, w, yu, guess.chord_matrix)
-    if res is None or not res[6]:
-        method = "newton"
-    if (res is None or not res[6]) and (guess is not None or not loaded):
-        res = _newton(robot, q, w, yu)
-        if res is not None:
-            best = res[1]
-    if (res is None or not res[6]) and loaded:
-        method = "continuation"
-        res = _continuation(robot, q, w, yu)
-    if res is None or not res[6]:
-        method = "restarts"
-        res = _restarts(robot, q, w, yu)
-    if res is None or not res[6]:
-        method = "scipy-root"
-        res = _scipy_root(robot, q, w, yu)
-    if res is None or not res[6]:
-        raise ConvergenceError(
-            f"shooting did not converge for q = {np.array2string(q, precision=6)}, wrench = "
-            f"{np.array2string(w, precision=6)}: best scaled boundary residual {best:.3g} 1/m "
-            f"(tolerance {TOLERANCE:g}) after Newton, load continuation, restarts and SciPy root",
-            residual=best, q=q, wrench=w)
-    yu, residual, iterations, Bu, path, evals, _ = res
-    return Shape.from_path(robot, q, w, path, y_u0=yu, residual=float(residual),
-                           iterations=int(iterations), rhs_evaluations=int(evals),
-                           chord_matrix=Bu, method=method)
+    shape = _solve(robot, q, w, guess, Search(), fallbacks=fallbacks,
+                   prefer_stable=prefer_stable)
+    warn_compressive_load(shape)
+    if check_stability and not shape.stable:
+        test = shape.jacobi_test
+        warnings.warn(UnstableEquilibriumWarning(
+            f"the equilibrium at q = {np.array2string(q, precision=6)}, wrench = "
+            f"{np.array2string(w, precision=6)} is elastically unstable: {test.index} "
+            f"negative eigenvalue(s) of the second variation, stability {test.value:.3g}"),
+            stacklevel=3)
+    return shape
+
+
+EQUILIBRIA_MULTISTART = 64
+"""Quasi-random starts (those of stage 7) that :func:`find_equilibria` tries."""
+
+
+def _distinct(robot, known: list[np.ndarray], yu: np.ndarray) -> bool:
+    """Whether ``y_u(0) = yu`` starts a new equilibrium: its scaled unknowns differ from every
+    one in ``known`` by more than 1e-6 1/m (the IVP from ``y_u(0)`` is unique)."""
+    scale = unknown_scale(robot)
+    return all(np.max(np.abs(scale * (yu - other))) > 1e-6 for other in known)
+
+
+def find_equilibria(robot, q, wrench=None) -> list[Shape]:
+    """Every distinct equilibrium of ``q`` under ``wrench`` that a deterministic multi-start
+    finds, the stable ones first (each group in the order found); ``Shape.stability`` of each
+    is computed. Raises :class:`ConvergenceError` when no start converges.
+
+    Starts: the default cold solve (:func:`solve_shape`); Newton from ``y_u(0) = 0``; Newton
+    from each start of the torsion sweep (``RESTART_TORSION`` of
+    :mod:`ctrqp.mechanics.stages`, base moment sign flips) around the load-predicted start;
+    the first :data:`EQUILIBRIA_MULTISTART` quasi-random starts of stage 7; under load,
+    continuation from every distinct unloaded equilibrium of the first two kinds of starts,
+    through folds (every landing of the first fold continued).
+    """
+    q = robot.check_q(q)
+    w = check_wrench(wrench)
+    search = Search()
+    shapes: list[Shape] = []
+
+    def keep(res, method):
+        if converged(res) and _distinct(robot, [s.y_u0 for s in shapes], res[0]):
+            shapes.append(build(robot, q, w, res, method))
+
+    try:
+        shapes.append(_solve(robot, q, w, None, search))
+    except ConvergenceError:
+        pass
+    zero = np.zeros(robot.n + 2)
+    keep(search.newton(robot, q, w, zero), "newton")
+    for start in restart_starts(robot, q, w, zero):
+        keep(search.newton(robot, q, w, start, STEP_ITER, 8), "restarts")
+    for start in multistart_starts(robot, EQUILIBRIA_MULTISTART):
+        keep(search.newton(robot, q, w, start, MAX_ITER, 8), "multistart")
+    if np.any(w != 0.0):
+        unloaded: list = []
+        for start in (zero, *restart_starts(robot, q, np.zeros(6), zero)):
+            res = search.newton(robot, q, np.zeros(6), start, STEP_ITER, 8, full=False)
+            if converged(res) and _distinct(robot, [u[0] for u in unloaded], res[0]):
+                unloaded.append(res)
+        for base in unloaded:
+            lam, end, prev, _ = ramp(robot, q, w, base, 0.0, search)
+            if lam >= 1.0:
+                keep(end, "continuation")
+                continue
+            for res in beyond_fold(robot, q, w, lam, end, prev, search, MAX_SNAPS, True):
+                keep(res, "snap-through")
+    if not shapes:
+        raise _failure(q, w, search)
+    return sorted(shapes, key=lambda shape: not shape.stable)

@@ -34,8 +34,9 @@ from ctrqp.tasks.body import BodyVelocity
 from ctrqp.tasks.joint_limits import JointLimits
 from ctrqp.tasks.manipulability import Manipulability
 from ctrqp.tasks.obstacle import Contact, ObstacleAvoidance
+from ctrqp.tasks.stability import ElasticStability
 from ctrqp.tasks.tip import TipPosition
-from ctrqp.tasks.velocity_limits import VelocityLimits
+from ctrqp.tasks.velocity_limits import VelocityLimits, velocity_bounds
 
 __all__ = [
     "POINT_TOLERANCE",
@@ -43,6 +44,7 @@ __all__ = [
     "BodyPoint",
     "BodyVelocity",
     "Contact",
+    "ElasticStability",
     "Equality",
     "Inequality",
     "JointLimits",
@@ -59,6 +61,7 @@ __all__ = [
     "stack_kinematics",
     "stack_points",
     "task_types",
+    "velocity_bounds",
 ]
 
 
@@ -88,7 +91,8 @@ def stack_kinematics(cfg: Configuration, stack: Sequence[Task],
     ``extra_points``), and the Hessians if a task needs them -- from the configuration's
     cache when it has them."""
     points = merge_points([*stack_points(cfg.shape, stack), *extra_points])
-    return cfg.kinematics(hessians=needs_hessians(stack), points=points)
+    stability = any(task.needs_stability for task in stack)
+    return cfg.kinematics(hessians=needs_hessians(stack), points=points, stability=stability)
 
 
 def prepare(robot, q, stack: Sequence[Task], wrench=None, guess=None) -> Kinematics:

@@ -226,6 +226,8 @@ class Task:
 
     #: Whether the task needs the q-derivatives of the Jacobians.
     needs_hessians: ClassVar[bool] = False
+    #: Whether the task needs the elastic stability measure and its gradient.
+    needs_stability: ClassVar[bool] = False
     #: The task's type in task files (``[[tasks]] type = ...``); ``None``: not in files.
     type_name: ClassVar[str | None] = None
     #: Constructor arguments a scenario fills in (``"robot"``, ``"obstacles"``, ``"target"``).

@@ -20,13 +20,15 @@ from ctrqp.tasks.base import AdaptiveGain, Objective, Task, check_vector
 from ctrqp.tasks.joint_limits import limit_weights
 from ctrqp.tasks.obstacle import ObstacleAvoidance
 
-__all__ = ["Manipulability"]
+__all__ = ["Manipulability", "adaptive_gain"]
 
 KINDS = ("vmi", "oriented_vmi", "body_vmi", "cmi", "compliance")
 _JACOBIANS = ("position", "spatial")
 
 
-def _adaptive(value) -> AdaptiveGain | None:
+def adaptive_gain(value) -> AdaptiveGain | None:
+    """The ``adaptive`` option of a gradient task as an :class:`AdaptiveGain` (``None``:
+    a fixed gain; ``True``: the default rule; a number: its ratio)."""
     if value is None or value is False:
         return None
     if value is True:
@@ -92,7 +94,7 @@ class Manipulability(Task):
             raise TaskDefinitionError(f"gain must be a number, got {gain!r}") from None
         if not math.isfinite(self.gain):
             raise TaskDefinitionError(f"gain must be finite, got {gain!r}")
-        self.adaptive = _adaptive(adaptive)
+        self.adaptive = adaptive_gain(adaptive)
         if jacobian not in _JACOBIANS:
             raise TaskDefinitionError(f"jacobian must be one of {_JACOBIANS}, got {jacobian!r}")
         self.jacobian = jacobian

@@ -8,7 +8,7 @@ from numpy.typing import ArrayLike
 from ctrqp.errors import ConfigurationError, TaskDefinitionError
 from ctrqp.tasks.base import Inequality, Task, check_positive
 
-__all__ = ["VelocityLimits"]
+__all__ = ["VelocityLimits", "velocity_bounds"]
 
 
 class VelocityLimits(Task):
@@ -16,7 +16,9 @@ class VelocityLimits(Task):
 
     Either give ``rotation`` and/or ``translation`` (``None`` leaves that kind free), or
     ``limits``, one positive entry per joint in ``q`` order (``inf`` for a free joint).
-    Only the QP solver honours them; the closed-form solvers report them as violated.
+    The QP and the limit-safe RR and TSGP honour them (bounds); DLS and the paper's closed
+    forms (``limits=False``) do not, and a run that exceeds them warns
+    (:class:`~ctrqp.errors.JointSpeedWarning`).
     """
 
     type_name = "velocity_limits"
@@ -65,3 +67,13 @@ class VelocityLimits(Task):
     def inequality(self, kin, dt) -> Inequality:
         v = self.bounds(len(kin.q))
         return Inequality(lb=-v, ub=v)
+
+
+def velocity_bounds(stack, dof: int) -> np.ndarray:
+    """The tightest joint velocity limit per joint over the stack's :class:`VelocityLimits`
+    tasks (2n,; ``inf`` where none applies)."""
+    out = np.full(dof, np.inf)
+    for task in stack:
+        if isinstance(task, VelocityLimits):
+            out = np.minimum(out, task.bounds(dof))
+    return out
