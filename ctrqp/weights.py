@@ -1,7 +1,7 @@
 """Adaptive joint-limit weights of the paper's Section IV-A (eq. primary_cost).
 
 The weight matrix ``W(q) = diag([1, w_1, 1, w_2, ..., 1, w_n])`` leaves the rotations
-``alpha_i`` unweighted and penalises the translation ``beta_i`` of tube ``i`` through
+``alpha_i`` unweighted and penalises the translation ``beta_i`` of tube ``i`` through::
 
     w_i = 1 + | (g_max - g_min)^2 (g - g_bar) / (2 (g_max - g)^2 (g - g_min)^2) |,
 

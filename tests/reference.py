@@ -2,7 +2,10 @@
 
 Written from the paper (Section II-A, eqs. ode_kinematics, kinematics_relations, initial_cond,
 boundary_definition), **not** from ``ctrqp.mechanics``: it shares only the tube parameters
-(read from the robot's :class:`~ctrqp.robot.Tube` objects) and the conventions of DESIGN.md.
+(read from the robot's :class:`~ctrqp.robot.Tube` objects) and the package's conventions:
+SI units, joints ``q = [alpha_1, beta_1, ..., alpha_n, beta_n]`` (innermost tube first) with
+``beta_i <= 0`` the base of tube i behind the constraint plane at ``s = 0``, and the tip wrench
+``[F, L]`` in the world frame.
 
 * State ``y = [p (3), R (9, row-major), theta_2..theta_n, u_1z..u_nz, m_x^b, m_y^b]``.
 * The arc length ``[0, s_e,1]`` is cut at the tube ends ``s_e,i = beta_i + l_i`` and the

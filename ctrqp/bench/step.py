@@ -41,7 +41,7 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
 
     Each sample draws a configuration (exposed lengths 30..150 mm, any rotations), solves it
     cold (untimed; the previous control step's shape), perturbs it as one control step would
-    (|d alpha| <= 0.01 rad, |d beta| <= 0.5 mm) and times, per solver, a step from the
+    (``|d alpha| <= 0.01 rad``, ``|d beta| <= 0.5 mm``) and times, per solver, a step from the
     perturbed configuration warm-started from that shape. The stack is scenario 1's: tip
     tracking toward a point 2 mm away, adaptive joint-limit weights with hard limits, and
     the joint-limit weighted tip VMI with an adaptive gain.

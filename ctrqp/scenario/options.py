@@ -21,10 +21,12 @@ import numpy as np
 
 from ctrqp.scenario.table import Table, close_match
 
-__all__ = ["allowed_options", "check_value", "describe", "typed_options"]
+__all__ = ["allowed_options", "check_value", "describe", "option_hints", "typed_options"]
 
 
-def _hints(cls) -> dict[str, Any]:
+def option_hints(cls) -> dict[str, Any]:
+    """The annotated types of ``cls``'s constructor parameters (``numpy.typing.ArrayLike``
+    read as a list of numbers)."""
     return typing.get_type_hints(cls.__init__, localns={"ArrayLike": _Array})
 
 
@@ -101,7 +103,7 @@ def check_value(t: Table, key: str, value, hint) -> None:
 def typed_options(t: Table, cls, reserved: set[str], what: str) -> dict[str, Any]:
     """Consume the rest of ``t`` as keyword options of ``cls`` (refusing ``reserved``)."""
     allowed = allowed_options(cls, reserved)
-    hints = _hints(cls)
+    hints = option_hints(cls)
     options = {}
     for key in list(t.data):
         if key in reserved:
@@ -114,4 +116,5 @@ def typed_options(t: Table, cls, reserved: set[str], what: str) -> dict[str, Any
             check_value(t, key, value, hints[key])
         options[key] = np.asarray(value, dtype=float).tolist() if isinstance(value, list) \
             else value
+    t.done()
     return options

@@ -20,7 +20,17 @@ from ctrqp.scene import Capsule, Cuboid, Obstacle, PointCloud, Sphere, Trajector
 from ctrqp.solvers import SOLVERS, parse_spec
 from ctrqp.tasks import task_types
 
-__all__ = ["load_scenario", "parse_scenario"]
+__all__ = ["CONTROLLER_RESERVED", "load_scenario", "parse_scenario", "read_scenario",
+           "task_reserved"]
+
+CONTROLLER_RESERVED = frozenset({"solver"})
+"""Constructor parameters of a controller that a ``[[controllers]]`` entry may not set."""
+
+
+def task_reserved(cls) -> set[str]:
+    """Constructor parameters of a task class that its ``[[tasks]]`` entry may not set: the
+    robot and the inputs the scenario provides (:attr:`~ctrqp.tasks.Task.file_inputs`)."""
+    return {"robot", *cls.file_inputs}
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -42,7 +52,13 @@ def load_scenario(path: str | Path) -> Scenario:
 def parse_scenario(data: dict, *, source: str = "<scenario>",
                    default_name: str = "scenario") -> Scenario:
     """Validate a scenario given as a dict (the parsed TOML)."""
-    top = Table(source, "", data)
+    return read_scenario(Table(source, "", data), default_name)
+
+
+def read_scenario(top: Table, default_name: str = "scenario") -> Scenario:
+    """Validate the task file's top table ``top`` (:func:`parse_scenario` of a
+    :class:`~ctrqp.scenario.table.Table`; :mod:`ctrqp.scenario.schema` passes probes)."""
+    source = top.source
     name = top.string("name", default_name)
     description = top.string("description", "")
     dt = top.number("dt", 0.5, low=0.0, low_open=True, unit="s")
@@ -58,7 +74,7 @@ def parse_scenario(data: dict, *, source: str = "<scenario>",
 
     trajectory = _parse_trajectory(top.sub("trajectory"), tip0)
     _check_reach(source, robot, trajectory)
-    obstacles = tuple(_parse_obstacle(Table(source, f"obstacles[{i}]", o), tip0)
+    obstacles = tuple(_parse_obstacle(top.item("obstacles", i, o), tip0)
                       for i, o in enumerate(list_of_tables(top, "obstacles", [])))
     _check_clear(source, robot.solve(q0, wrench), obstacles)
     metrics = top.sub("metrics", {})
@@ -129,7 +145,7 @@ def _parse_robot(t: Table) -> Robot:
               "curvature", "youngs_modulus", "shear_modulus", "gamma_min", "gamma_max")
     built = []
     for i, spec in enumerate(tubes):
-        tt = Table(t.source, t.key(f"tubes[{i}]"), spec)
+        tt = t.item("tubes", i, spec)
         kwargs = {}
         for f in fields:
             required = f not in ("gamma_min", "gamma_max")
@@ -273,7 +289,7 @@ def _parse_controllers(top: Table, source: str) -> tuple[ControllerSpec, ...]:
         raise top.error("controllers", "lists no controller")
     out: list[ControllerSpec] = []
     for i, e in enumerate(entries):
-        t = Table(source, f"controllers[{i}]", e)
+        t = top.item("controllers", i, e)
         spec = t.string("type")
         try:
             kind, backend = parse_spec(spec)
@@ -283,7 +299,7 @@ def _parse_controllers(top: Table, source: str) -> tuple[ControllerSpec, ...]:
         if not re.fullmatch(r"[A-Za-z0-9_.:+-]+", name):
             raise t.error("name", f"must be letters, digits, '_', '-', '.', ':' or '+', got "
                                   f"{name!r}")
-        options = typed_options(t, SOLVERS[kind], {"solver"}, f"{kind} controller")
+        options = typed_options(t, SOLVERS[kind], set(CONTROLLER_RESERVED), f"{kind} controller")
         if any(c.name == name for c in out):
             raise t.error("name", f"{name!r} is listed twice (give one a distinct name)")
         spec_obj = ControllerSpec(name=name, kind=kind, backend=backend, options=options)
@@ -305,7 +321,7 @@ def _parse_tasks(top: Table, source: str, controllers) -> tuple[TaskSpec, ...]:
     out: list[TaskSpec] = []
     for i, e in enumerate(entries):
         key = f"tasks[{i}]"
-        t = Table(source, key, e)
+        t = top.item("tasks", i, e)
         ttype = t.string("type")
         if ttype not in types:
             raise t.error("type", f"unknown task type {ttype!r} (known: {sorted(types)})")
@@ -335,7 +351,7 @@ def _task_controllers(t: Table, known: set[str]) -> tuple[str, ...] | None:
 
 def _task_options(t: Table, ttype: str, cls) -> dict:
     """The task table's keys as typed constructor options (the scenario's inputs refused)."""
-    return typed_options(t, cls, {"robot", *cls.file_inputs}, f"{ttype} task")
+    return typed_options(t, cls, task_reserved(cls), f"{ttype} task")
 
 
 def _default_name(cls, ttype: str, options: dict) -> str:

@@ -61,6 +61,10 @@ class Table:
             raise self.error(name, "missing (required)")
         return False, default
 
+    def item(self, name: str, index: int, data: Any) -> Table:
+        """Entry ``index`` (its ``data``) of the array of tables ``name`` of this table."""
+        return Table(self.source, self.key(f"{name}[{index}]"), data)
+
     def sub(self, name: str, default: Any = ...) -> Table:
         """The sub-table ``name`` (``default``, a dict, when absent)."""
         return Table(self.source, self.key(name), self.raw(name, default))

@@ -96,7 +96,7 @@ class SolverResult(NDArrayOperatorsMixin):
         return self.qdot.tolist()
 
     def summary(self) -> str:
-        """One line: solver, |qdot|, residual, alpha, active rows, times."""
+        """One line: solver, ``|qdot|``, residual, alpha, active rows, times."""
         return (f"{self.solver}: |qdot| = {np.linalg.norm(self.qdot):.3g}, residual = "
                 f"{self.residual:.2e}, alpha = {self.alpha:.3g}, active = {list(self.active)}, "
                 f"violated = {list(self.violated)}, solve = {1e3 * self.solve_time:.3f} ms "

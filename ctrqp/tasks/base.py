@@ -160,7 +160,7 @@ class AdaptiveGain:
     null-space projection", Section IV-C).
 
     With ``qdot_p`` the primary motion (eq. primary_task) and ``qdot_n = N W^-1 grad mu`` the
-    null-space motion per unit gain (``N = I - W^-1 J^T (J W^-1 J^T)^-1 J``), the gain is
+    null-space motion per unit gain (``N = I - W^-1 J^T (J W^-1 J^T)^-1 J``), the gain is::
 
         |alpha| = min(|gain|, ratio * max(||qdot_p||_W, min_primary) / ||qdot_n||_W)
 

@@ -50,8 +50,7 @@ class ObstacleAvoidance(Task):
         ``k^T J_v q-dot = 0`` at that point (``J_v`` its position Jacobian): slide sideways at
         ``speed`` (m/s; its sign picks the side) without approaching. The ``rho`` row is
         dropped where ``t`` is parallel to ``k`` (possible only at the tip).
-    ``mode="barrier"`` (for the QP and the limit-safe closed forms; ``"inequality"`` is its
-    0.1 name)
+    ``mode="barrier"`` (for the QP and the limit-safe closed forms; 0.1 name ``"inequality"``)
         at up to ``count`` local minima of the *signed* distance ``d`` along the backbone
         (densified between its samples, :func:`ctrqp.scene.barrier_points`) that are closer
         than ``threshold``, the row ``-n^T J_v q-dot <= approach_gain (d - safety_distance)
