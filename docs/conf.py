@@ -31,6 +31,7 @@ extensions = [
     "myst_parser",
     "task_reference",
     "reexports",
+    "equation_labels",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
