@@ -17,6 +17,7 @@ from __future__ import annotations
 import inspect
 import itertools
 import re
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -146,11 +147,10 @@ class _Probe(Table):
         return bool(self._chosen(name, (False, True), False))
 
     def raw(self, name: str, default: Any = ...) -> Any:
-        if default is ...:
-            self._key(name, "value", default)
-            return [{}]
         self._key(name, "value", default)
-        return [{}] if self._chosen(name, (False, True), False) else default
+        if default is ... or self._chosen(name, (False, True), False):
+            return [{}]  # given: one entry (of an array of tables, the only raw values read)
+        return default
 
     def item(self, name: str, index: int, data: Any) -> Table:
         self.record.keys[name].kind = "tables"
@@ -163,7 +163,8 @@ class _Probe(Table):
         return _Probe(self.key(name), self.run)
 
     def string(self, name: str, default: Any = ..., choices=None):
-        same = [k for k, v in self.record.values.items() if v == default and k != name]
+        same = [k for k, v in self.record.values.items()  # a default copied from a key
+                if isinstance(default, str) and v == default and k != name]
         self._key(name, "string", f"same as {same[0]}" if same else default,
                   choices=None if choices is None else tuple(choices))
         if choices is not None and default not in choices:  # selects a variant
@@ -213,10 +214,12 @@ class _Run:
     def __init__(self, overrides: dict[tuple[str, str], Any]):
         self.overrides = overrides
         self.records: dict[str, _Record] = {}
-        try:
-            read_scenario(_Probe("", self), "<the file's name>")
-        except (CtrqpError, ValueError):  # sample values rejected after reading
-            pass
+        with warnings.catch_warnings():  # the sample robot's warnings are nobody's business
+            warnings.simplefilter("ignore")
+            try:
+                read_scenario(_Probe("", self), "<the file's name>")
+            except (CtrqpError, ValueError):  # sample values rejected after reading
+                pass
 
     @staticmethod
     def sample(path: str, name: str) -> str:

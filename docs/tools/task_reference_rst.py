@@ -80,7 +80,7 @@ DESCRIPTIONS = {
     "controllers.type": "A solver of :data:`ctrqp.solvers.SOLVERS`, or ``qp:<backend>``.",
     "controllers.name": "Name in reports (distinct per entry).",
     "tasks.type": "A task type of :func:`ctrqp.tasks.task_types` (listed below).",
-    "tasks.controllers": "Only these controllers (names or types) get the task.",
+    "tasks.controllers": "A list of controller names or types: only these get the task.",
 }
 """One line per key, by dotted path (``table.key``; the file's own keys bare)."""
 
