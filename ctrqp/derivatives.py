@@ -199,18 +199,33 @@ def kinematics_at(shape: Shape, *, hessians: bool = False,
                   points: Sequence[float] | None = None) -> Kinematics:
     """Derivative propagation at an already solved ``shape``."""
     robot = shape.robot
+    tp, max_step = robot.tube_table, robot.max_step
+
+    def integrate(S1, R, pts):
+        Y, b, Yp, _, evals = core.evaluate(tp, shape.q, shape.wrench, shape.y_u0, S1, R, pts,
+                                           max_step)
+        return Y, b, Yp, evals
+
+    return propagate(shape, integrate, hessians=hessians, points=points)
+
+
+def propagate(shape: Shape, integrate, *, hessians: bool = False,
+              points: Sequence[float] | None = None) -> Kinematics:
+    """The two passes of the module notes with the integrator ``integrate(S1, R, points) ->
+    (Y_tip, b, Y_points, rhs_evaluations)`` (seeds and second-order rows as in
+    :func:`ctrqp.mechanics.core.evaluate`, ascending points): :func:`kinematics_at` uses the
+    fixed-step core, a reference may use SciPy's adaptive integrators."""
+    robot = shape.robot
     n, nq = robot.n, robot.dof
     nu = n + 2
     nx = nq + 6 + nu
     m = nq + 6
-    tp, max_step = robot.tube_table, robot.max_step
     pts = check_points(shape, points)
     order = np.argsort(pts, kind="stable")
     back = np.argsort(order)
-    q, w, yu = shape.q, shape.wrench, shape.y_u0
 
     # pass 1: first order along every input (E, V and B)
-    Y, b, Yp, _, evals = core.evaluate(tp, q, w, yu, np.eye(nx), 0, pts[order], max_step)
+    Y, b, Yp, evals = integrate(np.eye(nx), 0, pts[order])
     Yp = Yp[back]
     Bu = b[:, 1 + m:]
     Z = -np.linalg.solve(Bu, b[:, 1:1 + m])  # d y_u(0) / d(q, w)
@@ -233,7 +248,7 @@ def kinematics_at(shape: Shape, *, hessians: bool = False,
     if hessians:
         # pass 2: second order along the total directions d_k = [e_k; Z_k]
         S1 = np.vstack([np.eye(m), Z])
-        Y2, b2, Yp2, _, evals2 = core.evaluate(tp, q, w, yu, S1, nq, pts[order], max_step)
+        Y2, b2, Yp2, evals2 = integrate(S1, nq, pts[order])
         evals += evals2
         Zab = -np.linalg.solve(Bu, b2[:, 1 + m:])  # d^2 y_u(0) / dx_a dx_b
         index = pair_index(nq, m)

@@ -1,12 +1,18 @@
-"""Benchmarks (``ctrqp bench fk | hessian``): timings side by side with a baseline in one run.
+"""Benchmarks (``ctrqp bench fk | hessian``) and the accuracy study, side by side in one run.
 
 Every timing is single-threaded (one process per worker, numba without threads) and taken with
 ``time.perf_counter`` around the library call only; accuracy is computed outside the timed
-region. Results are printed as a table and optionally written as JSON.
+region. The configurations are the honest sets of :mod:`ctrqp.bench.sets` (``legacy=True``:
+the first release's). ``baseline`` names an importable copy of an earlier ctrqp (e.g. a
+package ``ctrqp_base`` made from a release, see :func:`codes`) timed on the same
+configurations, interleaved per configuration so that machine noise hits both alike; the
+tables give both medians and their ratio. Results are printed and optionally written as JSON.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import importlib
 import json
 import multiprocessing
 import time
@@ -16,14 +22,15 @@ import numpy as np
 from tqdm import tqdm
 
 from ctrqp import finite_difference as fd
-from ctrqp.derivatives import kinematics_at
-from ctrqp.errors import ConfigurationError, ConvergenceError
+from ctrqp.bench import sets
+from ctrqp.derivatives import kinematics_at, propagate
+from ctrqp.errors import CtrqpError
 from ctrqp.mechanics import core
 from ctrqp.mechanics.adaptive import evaluate_adaptive
 from ctrqp.robot import DEFAULT_MAX_STEP, paper_robot
 
-NEIGHBOUR = np.array([2e-3, 2e-4, 2e-3, 2e-4, 2e-3, 2e-4])
-"""Joint offset of the warm-start neighbour (rad, m per joint pair): one control step's worth."""
+REFERENCE_RTOL = 1e-10
+"""Relative tolerance of the SciPy DOP853 reference (absolute: ``1e-2`` of it)."""
 
 
 def _stats(values) -> dict:
@@ -43,54 +50,95 @@ def _timed(fn: Callable, repeat: int = 3):
     return best, out
 
 
-def sample_configurations(samples: int, seed: int, *, loaded: bool):
-    """Fixed random set: valid joints (gamma in the paper's limits), and for ``loaded`` every
-    other one with a tip wrench up to 0.25 N / 5e-3 N m; only configurations that solve."""
-    robot = paper_robot()
-    rng = np.random.default_rng(seed)
-    out = []
-    while len(out) < samples:
-        q = robot.random_q(rng)
-        w = np.zeros(6)
-        if loaded and len(out) % 2 == 1:
-            w = np.r_[rng.uniform(-0.25, 0.25, 3), rng.uniform(-5e-3, 5e-3, 3)]
-        try:
-            robot.solve(q, w)
-            robot.solve(q + NEIGHBOUR, w)
-        except Exception:  # out of limits or no equilibrium found: not part of the set
-            continue
-        out.append((q, w))
+def codes(baseline: str | None) -> list:
+    """The packages to time: this ctrqp, then the module ``baseline`` if given.
+
+    A baseline is a copy of an earlier release under another name, e.g. for the commit
+    ``7a76393``::
+
+        git archive 7a76393 ctrqp | tar -x -C /tmp/base && mv /tmp/base/ctrqp /tmp/base/ctrqp_base
+        sed -i -E 's/\\bctrqp\\./ctrqp_base./g; s/^(from|import) ctrqp\\b/\\1 ctrqp_base/' \\
+            $(grep -rl ctrqp /tmp/base/ctrqp_base --include=*.py)
+        PYTHONPATH=/tmp/base ctrqp-bench ... baseline="ctrqp_base"
+    """
+    import ctrqp
+
+    out = [ctrqp]
+    if baseline:
+        out.append(importlib.import_module(baseline))
     return out
 
 
-def reference_tip(robot, q, w, yu) -> np.ndarray:
-    """Tip position by shooting with SciPy DOP853 (rtol 1e-11) from ``yu`` (Newton on the
-    adaptive first-order jets)."""
+def _module(pkg, name: str):
+    """Submodule ``name`` of package ``pkg`` (this ctrqp or a baseline copy)."""
+    return importlib.import_module(f"{pkg.__name__}.{name}")
+
+
+def reference_solution(robot, q, w, yu, rtol: float = REFERENCE_RTOL):
+    """``(y_u(0), tip position)`` by shooting with SciPy DOP853 from ``yu`` (Newton on the
+    adaptive first-order jets, down to a residual of 1e-12)."""
     S1 = core.unknown_seeds(robot.n)
     for _ in range(10):
-        Y, b, _ = evaluate_adaptive(robot, q, w, yu, S1, method="DOP853", rtol=1e-11,
-                                    atol=1e-13)
+        Y, b, _ = evaluate_adaptive(robot, q, w, yu, S1, method="DOP853", rtol=rtol,
+                                    atol=rtol * 1e-2)
         if np.abs(b[:, 0]).max() < 1e-12:
             break
         yu = yu - np.linalg.solve(b[:, 1:], b[:, 0])
-    return Y[9:12, 0].copy()
+    return yu, Y[9:12, 0].copy()
 
 
-def _fk_case(args):
-    q, w = args
-    robot = paper_robot()
-    cold_t, cold = _timed(lambda: robot.solve(q, w))
-    neighbour = robot.solve(q + NEIGHBOUR, w)
-    warm_t, warm = _timed(lambda: robot.solve(q, w, guess=neighbour))
-    err = float(np.linalg.norm(warm.tip_position - reference_tip(robot, q, w, warm.y_u0)))
-    return cold_t, warm_t, cold.rhs_evaluations, warm.rhs_evaluations, warm.iterations, err
+def reference_kinematics(shape, *, hessians: bool = True, rtol: float = REFERENCE_RTOL):
+    """The tip position and the kinematics (J, C and with ``hessians`` dJ, dC) of the
+    equilibrium next to ``shape``, everything integrated by SciPy DOP853 at ``rtol``: the same
+    derivative propagation (:func:`ctrqp.derivatives.propagate`) on an independent
+    integrator."""
+    robot = shape.robot
+    q, w = shape.q, shape.wrench
+    yu, tip = reference_solution(robot, q, w, shape.y_u0, rtol)
+    ref = dataclasses.replace(shape, y_u0=yu, _bc=[])
+
+    def integrate(S1, R, pts):
+        Y, b, evals = evaluate_adaptive(robot, q, w, yu, S1, R, method="DOP853", rtol=rtol,
+                                        atol=rtol * 1e-2)
+        return Y, b, np.zeros((0, *Y.shape)), evals
+
+    return tip, propagate(ref, integrate, hessians=hessians)
 
 
-def _run(fn, cases, workers: int, quiet: bool, desc: str):
+def _rel(a, b) -> float:
+    return float(np.abs(a - b).max() / np.abs(b).max())
+
+
+def errors(tip, kin, ref_tip, ref) -> dict:
+    """Tip error (m) and the relative errors ``max |X - X_ref| / max |X_ref|`` of J, C (and
+    dJ, dC when both have them)."""
+    out = {"tip": float(np.linalg.norm(tip - ref_tip)), "J": _rel(kin.J, ref.J),
+           "C": _rel(kin.C, ref.C)}
+    if kin.dJ is not None and ref.dJ is not None:
+        out["dJ"] = _rel(kin.dJ, ref.dJ)
+        out["dC"] = _rel(kin.dC, ref.dC)
+    return out
+
+
+def warm_up(baseline: str | None = None) -> None:
+    """Compile / load every kernel the benchmarks time (a cold and a warm loaded solve, the
+    Hessian set) in this process, for this ctrqp and the baseline."""
+    for pkg in codes(baseline):
+        robot = pkg.paper_robot()
+        q = robot.q_from([0.3, 2.0, -1.0], [0.0251, 0.0203, 0.0752])
+        w = [0.05, -0.1, -0.2, 0.0, 0.0, 0.0]
+        shape = robot.solve(q, w)
+        shape = robot.solve(q + 1e-3, w, guess=shape)
+        _module(pkg, "derivatives").kinematics_at(shape, hessians=True, points=[0.05])
+
+
+def _run(fn, cases, workers: int, quiet: bool, desc: str, baseline: str | None = None):
+    """``fn`` over ``cases`` in order, on ``workers`` processes (each warmed up first)."""
     if workers <= 1:
+        warm_up(baseline)
         return [fn(c) for c in tqdm(cases, desc=desc, disable=quiet)]
     ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(workers) as pool:
+    with ctx.Pool(workers, initializer=warm_up, initargs=(baseline,)) as pool:
         return list(tqdm(pool.imap(fn, cases, chunksize=max(1, len(cases) // (20 * workers))),
                          total=len(cases), desc=desc, disable=quiet))
 
@@ -104,68 +152,124 @@ def _emit(result: dict, lines: list[str], json_path: str | None, quiet: bool) ->
     return result
 
 
+def _side_by_side(result: dict, keys: list[tuple[str, str]], names: list[str]) -> list[str]:
+    """Median / p10 / p90 per code and, with a baseline, the ratio of the medians."""
+    hdr = f"{'':28}" + "".join(f"{n + ' median':>18}{'p10':>9}{'p90':>9}" for n in names)
+    if len(names) > 1:
+        hdr += f"{'ratio':>9}"
+    lines = [hdr]
+    for key, label in keys:
+        row = f"{label:28}"
+        for name in names:
+            s = result[name][key]
+            row += f"{s['median']:>18.4g}{s['p10']:>9.3g}{s['p90']:>9.3g}"
+        if len(names) > 1:
+            ratio = result[names[1]][key]["median"] / result[names[0]][key]["median"]
+            result.setdefault("ratio_baseline_over_new", {})[key] = ratio
+            row += f"{ratio:>9.2f}"
+        lines.append(row)
+    return lines
+
+
+def _fk_code(pkg, case):
+    """Timings of one configuration with package ``pkg``: cold solve, warm solve, warm solve
+    with J and C; RHS evaluations, iterations, the warm tip and its ``y_u(0)``."""
+    robot = pkg.paper_robot()
+    kin_at = _module(pkg, "derivatives").kinematics_at
+    q, w = case.q, case.wrench
+    previous = robot.solve(case.previous, w)
+    cold_t, cold = _timed(lambda: robot.solve(q, w))
+    warm_t, warm = _timed(lambda: robot.solve(q, w, guess=previous))
+    jc_t, _ = _timed(lambda: kin_at(robot.solve(q, w, guess=previous)))
+    return (cold_t, warm_t, jc_t, cold.rhs_evaluations, warm.rhs_evaluations, warm.iterations,
+            warm.tip_position, warm.y_u0)
+
+
+def _fk_case(args):
+    case, baseline = args
+    out = [_fk_code(pkg, case) for pkg in codes(baseline)]
+    _, ref_tip = reference_solution(paper_robot(), case.q, case.wrench, out[0][7])
+    return [(*r[:6], float(np.linalg.norm(r[6] - ref_tip))) for r in out]
+
+
+FK_KEYS = [("cold_ms", "cold solve (ms)"), ("warm_ms", "warm solve (ms)"),
+           ("fk_j_c_ms", "warm solve + J + C (ms)"),
+           ("rhs_evaluations_cold", "RHS evals, cold"),
+           ("rhs_evaluations_warm", "RHS evals, warm"),
+           ("warm_iterations", "iterations, warm"),
+           ("tip_error_m", "tip error vs DOP853 (m)")]
+
+
 def fk(samples: int = 100, seed: int = 0, json_path: str | None = None, quiet: bool = False,
-       workers: int = 1) -> dict:
-    """Cold and warm-started shape solves over a fixed random set (half loaded), with the tip
-    error against a SciPy DOP853 shooting reference."""
-    cases = sample_configurations(samples, seed, loaded=True)
-    rows = _run(_fk_case, cases, workers, quiet, "bench fk")
-    cold, warm, ev_cold, ev_warm, iters, err = (np.array(c) for c in zip(*rows, strict=True))
-    result = {
-        "samples": samples, "seed": seed, "max_step": DEFAULT_MAX_STEP,
-        "cold_ms": _stats(cold * 1e3), "warm_ms": _stats(warm * 1e3),
-        "rhs_evaluations_cold": _stats(ev_cold), "rhs_evaluations_warm": _stats(ev_warm),
-        "warm_iterations": _stats(iters), "tip_error_m": _stats(err),
-    }
-    lines = [f"ctrqp bench fk: {samples} configurations (seed {seed}, half loaded), "
+       workers: int = 1, *, legacy: bool = False, baseline: str | None = None) -> dict:
+    """Cold and warm-started shape solves and the warm solve with J and C over a fixed random
+    set (half loaded), with the tip error against a SciPy DOP853 shooting reference."""
+    robot = paper_robot()
+    cases = (sets.legacy_cases(robot, samples, seed, loaded=True) if legacy
+             else sets.honest_cases(robot, samples, seed))
+    rows = _run(_fk_case, [(c, baseline) for c in cases], workers, quiet, "bench fk", baseline)
+    names = [pkg.__name__ for pkg in codes(baseline)]
+    result = {"samples": samples, "seed": seed, "max_step": DEFAULT_MAX_STEP,
+              "set": "legacy" if legacy else "honest", **sets.fractions(cases)}
+    for j, name in enumerate(names):
+        cols = [np.array(c, dtype=float) for c in zip(*[r[j] for r in rows], strict=True)]
+        cols[:3] = [c * 1e3 for c in cols[:3]]
+        result[name] = {key: _stats(c) for (key, _), c in zip(FK_KEYS, cols, strict=True)}
+    lines = [f"ctrqp bench fk ({result['set']} set): {sets.describe(cases)} (seed {seed}), "
              f"max_step {DEFAULT_MAX_STEP * 1e3:g} mm, single thread",
-             f"{'':24}{'median':>10}{'p10':>10}{'p90':>10}{'max':>10}"]
-    for key, label in [("cold_ms", "cold solve (ms)"), ("warm_ms", "warm solve (ms)"),
-                       ("rhs_evaluations_cold", "RHS evals, cold"),
-                       ("rhs_evaluations_warm", "RHS evals, warm"),
-                       ("warm_iterations", "Newton iters, warm"),
-                       ("tip_error_m", "tip error vs DOP853 (m)")]:
-        s = result[key]
-        lines.append(f"{label:24}" + "".join(f"{s[k]:>10.3g}" for k in ("median", "p10", "p90",
-                                                                        "max")))
+             *_side_by_side(result, FK_KEYS, names)]
     return _emit(result, lines, json_path, quiet)
 
 
 HESSIAN_COLUMNS = (
-    ("DP rk4 6mm", "dp", "rk4", 0.006),
-    ("DP rk4 3mm", "dp", "rk4", 0.003),
-    ("DP rk4 1.5mm", "dp", "rk4", 0.0015),
-    ("FD rk4 6mm", "fd", "rk4", 0.006),
-    ("FD rk4 3mm", "fd", "rk4", 0.003),
-    ("FD rk4 1.5mm", "fd", "rk4", 0.0015),
+    ("DP 6mm", "dp", "core", 0.006),
+    ("DP 3mm", "dp", "core", 0.003),
+    ("DP 1.5mm", "dp", "core", 0.0015),
+    ("FD 6mm", "fd", "rk4", 0.006),
+    ("FD 3mm", "fd", "rk4", 0.003),
+    ("FD 1.5mm", "fd", "rk4", 0.0015),
     ("FD RK45", "fd", "RK45", 1e-6),
     ("FD RK23", "fd", "RK23", 1e-6),
     ("FD DOP853", "fd", "DOP853", 1e-6),
 )
-"""Table 3 columns: (label, method, integrator, max_step or rtol)."""
+"""Table 3 columns: (label, method, integrator, max_step or rtol); ``core`` / ``rk4`` is the
+fixed-step core (derivative propagation / the paper's finite differences on its grid)."""
+
+
+def _hessian_set(pkg, case):
+    """Time the Hessian set of one control step with package ``pkg``: FK warm-started from
+    the previous step's shape, then J, C, dJ, dC. ``None`` if a solve fails."""
+    robot = pkg.paper_robot()
+    try:
+        previous = robot.solve(case.previous, case.wrench)
+        t = time.perf_counter()
+        shape = robot.solve(case.q, case.wrench, guess=previous)
+        t_fk = time.perf_counter() - t
+        kin = _module(pkg, "derivatives").kinematics_at(shape, hessians=True)
+        t_set = time.perf_counter() - t
+    except _module(pkg, "errors").CtrqpError:  # no equilibrium found: skipped
+        return None
+    return (t_fk, t_set, kin.rhs_evaluations + shape.rhs_evaluations), shape
 
 
 def _hessian_case(args):
-    q, columns = args
-    robot = paper_robot()
-    try:
-        base = robot.solve(q)
-        # the Hessian set of one control step: FK warm-started from the previous step's
-        # shape one joint step away, then J, C, dJ, dC
-        t = time.perf_counter()
-        shape = robot.solve(q + NEIGHBOUR, guess=base)
-        t_fk = time.perf_counter() - t
-    except (ConfigurationError, ConvergenceError):
-        return None
-    kin = kinematics_at(shape, hessians=True)
-    t_set = time.perf_counter() - t
-    out = {"set": (t_fk, t_set, kin.rhs_evaluations + shape.rhs_evaluations)}
+    case, columns, baseline = args
+    timings = []
+    shapes = []
+    for pkg in codes(baseline):
+        res = _hessian_set(pkg, case)
+        if res is None:
+            return None
+        timings.append(res[0])
+        shapes.append(res[1])
+    out = {"set": timings}
     if not columns:
         return out
-    fine = kinematics_at(paper_robot(max_step=2.5e-4).solve(q, guess=base), hessians=True)
+    ref = reference_kinematics(shapes[0])[1]
     for label, method, integrator, setting in columns:
-        col_robot = paper_robot(max_step=setting if integrator == "rk4" else DEFAULT_MAX_STEP)
-        col_shape = col_robot.solve(q, guess=base)
+        col_robot = paper_robot(max_step=setting if integrator in ("core", "rk4")
+                                else DEFAULT_MAX_STEP)
+        col_shape = col_robot.solve(case.q, case.wrench, guess=shapes[0])
         if method == "dp":
             t, res = _timed(lambda s=col_shape: kinematics_at(s, hessians=True))
             dJ, dC, evals = res.dJ, res.dC, res.rhs_evaluations
@@ -174,8 +278,7 @@ def _hessian_case(args):
                 s, h=1e-6 if i == "rk4" else 1e-5, integrator=i, rtol=r),
                 repeat=3 if integrator == "rk4" else 1)
             _, _, dJ, dC, evals = res
-        err = max(np.abs(dJ - fine.dJ).max() / np.abs(fine.dJ).max(),
-                  np.abs(dC - fine.dC).max() / np.abs(fine.dC).max())
+        err = max(_rel(dJ, ref.dJ), _rel(dC, ref.dC))
         out[label] = (t, evals, err)
     return out
 
@@ -190,12 +293,14 @@ def _table3(result: dict, rows: list) -> list[str]:
             "configurations": len(vals), "time_ms": _stats(t * 1e3),
             "rhs_evaluations": _stats(ev), "max_rel_error": float(err.max())}
     for step in ("6mm", "3mm", "1.5mm"):
-        dp = result["columns"][f"DP rk4 {step}"]["time_ms"]["median"]
-        fdm = result["columns"][f"FD rk4 {step}"]["time_ms"]["median"]
+        dp = result["columns"][f"DP {step}"]["time_ms"]["median"]
+        fdm = result["columns"][f"FD {step}"]["time_ms"]["median"]
         result[f"ratio_dp_fd_{step}"] = dp / fdm
     cols = result["columns"]
-    width = 14
-    return [f"Table 3 (derivatives at a solved shape) on {result['subset']} configurations:",
+    width = 12
+    return [f"Table 3 (derivatives at a solved shape) on {result['subset']} configurations, "
+            f"errors against DOP853 (rtol {REFERENCE_RTOL:g}); DP: {core.INTEGRATOR}, "
+            f"FD: the paper's differences on RK4 or SciPy:",
             f"{'':28}" + "".join(f"{c[0]:>{width}}" for c in HESSIAN_COLUMNS),
             f"{'median time (ms)':28}" + "".join(
                 f"{cols[c[0]]['time_ms']['median']:>{width}.3g}" for c in HESSIAN_COLUMNS),
@@ -204,47 +309,113 @@ def _table3(result: dict, rows: list) -> list[str]:
                 for c in HESSIAN_COLUMNS),
             f"{'max rel. Hessian error':28}" + "".join(
                 f"{cols[c[0]]['max_rel_error']:>{width}.2e}" for c in HESSIAN_COLUMNS),
-            "DP / FD time ratio (same RK4 grid): " + ", ".join(
+            "DP / FD time ratio (same step bound): " + ", ".join(
                 f"{s}: {result[f'ratio_dp_fd_{s}']:.3f}" for s in ("6mm", "3mm", "1.5mm"))]
 
 
+HESSIAN_KEYS = [("hessian_set_ms", "Hessian set (ms)"), ("fk_warm_ms", "  of which warm FK (ms)"),
+                ("hessian_set_rhs_evaluations", "RHS evaluations")]
+
+
 def hessian(samples: int = 1000, seed: int = 0, json_path: str | None = None,
-            quiet: bool = False, workers: int = 2, subset: int = 50) -> dict:
+            quiet: bool = False, workers: int = 2, subset: int = 50, *, legacy: bool = False,
+            baseline: str | None = None) -> dict:
     """The paper's Table 3: Hessian set (J, C, dJ, dC) by derivative propagation (DP) and by
     the paper's finite-difference baseline (FD), per integrator setting, side by side.
 
-    Every one of the ``samples`` random valid configurations (unloaded, as in the paper) times
-    the full Hessian set of a control step at the default grid -- FK warm-started from a
-    neighbouring configuration plus J, C, dJ, dC. The first ``subset`` of them also run every
-    column (derivatives at a solved shape, best of 3, SciPy columns once) and the error against
-    a tight reference (DP with RK4 at 0.25 mm, computed outside the timed region); ``subset=0``
-    skips that table. The wall time is for ``workers`` processes.
+    Every one of the ``samples`` configurations times the full Hessian set of a control step
+    at the default grid -- FK warm-started from the previous step's shape plus J, C, dJ, dC
+    (once, as the paper's benchmark does). The first ``subset`` of them also run every column
+    (derivatives at a solved shape, best of 3, SciPy columns once) and the error against the
+    DOP853 reference (:func:`reference_kinematics`, outside the timed region); ``subset=0``
+    skips that table. The wall time is for ``workers`` processes. ``legacy``: the first
+    release's set (unloaded random joints, neighbour ``q + NEIGHBOUR``).
     """
     if samples < 1 or subset < 0 or workers < 1:
         raise ValueError(f"need samples >= 1, subset >= 0, workers >= 1; got {samples}, "
                          f"{subset}, {workers}")
     robot = paper_robot()
-    rng = np.random.default_rng(seed)
-    qs = [robot.random_q(rng) for _ in range(samples)]
-    jobs = [(q, HESSIAN_COLUMNS if k < subset else ()) for k, q in enumerate(qs)]
+    if legacy:
+        rng = np.random.default_rng(seed)
+        cases = []
+        for _ in range(samples):
+            q = robot.random_q(rng)
+            cases.append(sets.Case(q=q + sets.NEIGHBOUR, wrench=np.zeros(6), previous=q,
+                                   overlap=sets.overlapping(robot, q + sets.NEIGHBOUR)))
+    else:
+        cases = sets.honest_cases(robot, samples, seed)
+    jobs = [(c, HESSIAN_COLUMNS if k < subset else (), baseline) for k, c in enumerate(cases)]
     t0 = time.perf_counter()
-    rows = [r for r in _run(_hessian_case, jobs, workers, quiet, "bench hessian") if r]
+    rows = [r for r in _run(_hessian_case, jobs, workers, quiet, "bench hessian", baseline)
+            if r]
     wall = time.perf_counter() - t0
-    t_fk, t_set, ev_set = (np.array(v, dtype=float) for v in zip(*[r["set"] for r in rows],
-                                                                 strict=True))
+    names = [pkg.__name__ for pkg in codes(baseline)]
     result = {"samples": samples, "solved": len(rows), "seed": seed,
+              "set": "legacy" if legacy else "honest", **sets.fractions(cases),
               "subset": min(subset, len(rows)), "workers": workers, "wall_s": wall,
-              "hessian_set_ms": _stats(t_set * 1e3), "fk_warm_ms": _stats(t_fk * 1e3),
-              "hessian_set_rhs_evaluations": _stats(ev_set), "columns": {}}
-    hs = result["hessian_set_ms"]
-    lines = [f"ctrqp bench hessian: {len(rows)} random configurations (seed {seed}), "
-             f"{workers} worker(s), wall {wall:.1f} s",
-             f"Hessian set per control step (FK warm + J + C + dJ + dC, default grid, single "
-             f"thread): median {hs['median']:.3g} ms, p10 {hs['p10']:.3g}, p90 {hs['p90']:.3g}"
-             f" (FK part median {result['fk_warm_ms']['median']:.3g} ms)"]
+              "columns": {}}
+    for j, name in enumerate(names):
+        t_fk, t_set, ev = (np.array(v, dtype=float) for v in zip(*[r["set"][j] for r in rows],
+                                                                  strict=True))
+        result[name] = {"hessian_set_ms": _stats(t_set * 1e3), "fk_warm_ms": _stats(t_fk * 1e3),
+                        "hessian_set_rhs_evaluations": _stats(ev)}
+    lines = [f"ctrqp bench hessian ({result['set']} set): {sets.describe(cases)} (seed {seed}),"
+             f" {len(rows)} solved, {workers} worker(s), wall {wall:.1f} s"
+             + (" (both codes)" if baseline else ""),
+             "Hessian set per control step (FK warm + J + C + dJ + dC, default grid, single "
+             "thread):", *_side_by_side(result, HESSIAN_KEYS, names)]
     if result["subset"]:
         lines += _table3(result, rows)
     return _emit(result, lines, json_path, quiet)
 
 
-__all__ = ["fk", "hessian", "reference_tip", "sample_configurations"]
+ACCURACY_STEPS = (0.012, 0.009, 0.006, 0.004, 0.003, 0.002)
+"""Step bounds (m) of the accuracy study."""
+
+
+def _accuracy_case(args):
+    case, steps, baseline = args
+    robot = paper_robot()
+    try:
+        previous = robot.solve(case.previous, case.wrench)
+        shape = robot.solve(case.q, case.wrench, guess=previous)
+    except CtrqpError:
+        return None
+    ref_tip, ref = reference_kinematics(shape)
+    out = {}
+    for pkg in codes(baseline):
+        kin_at = _module(pkg, "derivatives").kinematics_at
+        for step in steps:
+            r = pkg.paper_robot(max_step=step)
+            s = r.solve(case.q, case.wrench, guess=r.solve(case.previous, case.wrench))
+            out[(pkg.__name__, step)] = errors(s.tip_position, kin_at(s, hessians=True),
+                                               ref_tip, ref)
+    return out
+
+
+def accuracy(samples: int = 30, seed: int = 0, steps=ACCURACY_STEPS, json_path: str | None = None,
+             quiet: bool = False, workers: int = 2, *, baseline: str | None = None) -> dict:
+    """The README's accuracy table: max over the honest set of the tip error (m) and the
+    relative errors of J, C, dJ, dC against the DOP853 reference (rtol 1e-10), per step bound
+    (and for the baseline package on the same configurations)."""
+    cases = sets.honest_cases(paper_robot(), samples, seed)
+    rows = [r for r in _run(_accuracy_case, [(c, tuple(steps), baseline) for c in cases],
+                            workers, quiet, "bench accuracy", baseline) if r]
+    names = [pkg.__name__ for pkg in codes(baseline)]
+    keys = ("tip", "J", "C", "dJ", "dC")
+    result = {"samples": samples, "seed": seed, "solved": len(rows), **sets.fractions(cases),
+              "reference": f"DOP853 rtol {REFERENCE_RTOL:g}", "table": {}}
+    lines = [f"accuracy against DOP853 (rtol {REFERENCE_RTOL:g}), max over {len(rows)} of "
+             f"{sets.describe(cases)} (seed {seed}):",
+             f"{'code':14}{'max_step':>10}" + "".join(f"{k:>10}" for k in keys)]
+    for name in names:
+        for step in steps:
+            worst = {k: max(r[(name, step)][k] for r in rows) for k in keys}
+            result["table"][f"{name} {step * 1e3:g}mm"] = worst
+            lines.append(f"{name:14}{step * 1e3:>8g}mm" + "".join(f"{worst[k]:>10.2e}"
+                                                                  for k in keys))
+    return _emit(result, lines, json_path, quiet)
+
+
+__all__ = ["accuracy", "codes", "errors", "fk", "hessian", "reference_kinematics",
+           "reference_solution"]

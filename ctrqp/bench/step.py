@@ -17,11 +17,14 @@ in milliseconds. Benchmarks are not tests: nothing here asserts a time.
 
 from __future__ import annotations
 
+import importlib
 import os
 import platform
 import time
 
 import numpy as np
+
+from ctrqp.bench import sets
 
 __all__ = ["bench_step"]
 
@@ -35,69 +38,44 @@ def _stats(values) -> dict:
             "n": int(arr.size)}
 
 
-def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 0.5,
-               progress=None) -> dict:
-    """Time ``samples`` control steps of the paper robot for TSGP and each QP backend.
+def _setup(pkg, backends, suffix: str):
+    """Robot, tip task, stack and solvers of package ``pkg`` (this ctrqp or a baseline copy)
+    for the benchmark; solver names get ``suffix``."""
+    tasks = importlib.import_module(f"{pkg.__name__}.tasks")
+    solvers_mod = importlib.import_module(f"{pkg.__name__}.solvers")
+    robot = pkg.paper_robot()
+    tip = tasks.TipPosition(None)
+    stack = [tip, tasks.JointLimits(robot),
+             tasks.Manipulability("vmi", gain=2.0, adaptive=True, weighted=True)]
+    solvers = [solvers_mod.TSGP()] + [solvers_mod.QP(name) for name in backends]
+    return {"pkg": pkg, "robot": robot, "tip": tip, "stack": stack, "prepare": tasks.prepare,
+            "solvers": [(s.name + suffix, s) for s in solvers],
+            "error": importlib.import_module(f"{pkg.__name__}.errors").CtrqpError}
 
-    Each sample draws a configuration (exposed lengths 30..150 mm, any rotations), solves it
-    cold (untimed; the previous control step's shape), perturbs it as one control step would
-    (|d alpha| <= 0.01 rad, |d beta| <= 0.5 mm) and times, per solver, a step from the
-    perturbed configuration warm-started from that shape. The stack is scenario 1's: tip
-    tracking toward a point 2 mm away, adaptive joint-limit weights with hard limits, and
-    the joint-limit weighted tip VMI with an adaptive gain.
 
-    ``backends`` (default: ``qpsolvers.available_solvers``) picks the QP backends;
-    ``progress`` is an optional callable ``progress(done, total)``. Returns a JSON-ready
-    dict: ``{"samples", "seed", "dt", "machine", "stack", "solvers": {name: {"step",
-    "kinematics", "solve", "backend": {"median_ms", "p10_ms", "p90_ms", "n"}, "failures"}},
-    "skipped"}``.
-    """
-    import qpsolvers
+def _one(code, solver, q, w, guess, dt):
+    """One timed control step: ``(kinematics, solve, step)`` seconds and the result."""
+    t0 = time.perf_counter()
+    kin = code["prepare"](code["robot"], q, code["stack"], wrench=w, guess=guess)
+    t1 = time.perf_counter()
+    result = solver.solve(kin, code["stack"], dt)
+    t2 = time.perf_counter()
+    return t1 - t0, t2 - t1, t2 - t0, result
 
-    import ctrqp
-    from ctrqp.errors import ConvergenceError, CtrqpError
-    from ctrqp.solvers import QP, TSGP
-    from ctrqp.tasks import JointLimits, Manipulability, TipPosition, prepare
 
-    if not isinstance(samples, (int, np.integer)) or samples < 1:
-        raise ValueError(f"samples must be a positive integer, got {samples!r}")
-    robot = ctrqp.paper_robot()
-    rng = np.random.default_rng(seed)
-    names = list(qpsolvers.available_solvers if backends is None else backends)
-    solvers = [TSGP()] + [QP(name) for name in names]
-    tip = TipPosition(None)
-    stack = [tip, JointLimits(robot), Manipulability("vmi", gain=2.0, adaptive=True,
-                                                     weighted=True)]
-    times = {s.name: {"step": [], "kinematics": [], "solve": [], "backend": []}
-             for s in solvers}
-    failures = {s.name: 0 for s in solvers}
-    skipped = 0
-
-    def one(solver, q, guess):
-        t0 = time.perf_counter()
-        kin = prepare(robot, q, stack, guess=guess)
-        t1 = time.perf_counter()
-        result = solver.solve(kin, stack, dt)
-        t2 = time.perf_counter()
-        return t1 - t0, t2 - t1, t2 - t0, result
-
-    # warm-up: numba dispatch, backend imports
-    q0 = robot.q_from(alpha=[0.0, 2.0, -1.0], gamma=[0.06, 0.05, 0.04])
-    shape0 = robot.solve(q0)
-    tip.set_target(shape0.tip_position + np.array([0.002, 0.0, 0.0]))
-    for solver in solvers:
-        one(solver, q0, shape0)
+def _legacy_cases(robot, samples: int, rng):
+    """The first release's set: exposed lengths 30..150 mm, unloaded, a step of
+    ``|d alpha| <= 0.01 rad``, ``|d beta| <= 0.5 mm``; yields ``(case, skipped)``."""
+    from ctrqp.errors import CtrqpError
 
     done = 0
     while done < samples:
         q = robot.random_q(rng, gamma_range=(0.03, 0.15))
         try:
-            shape = robot.solve(q)
-        except ConvergenceError:
-            skipped += 1
+            robot.solve(q)
+        except CtrqpError:
+            yield None
             continue
-        direction = rng.normal(size=3)
-        tip.set_target(shape.tip_position + 0.002 * direction / np.linalg.norm(direction))
         dq = np.empty(robot.dof)
         dq[0::2] = rng.uniform(-0.01, 0.01, robot.n)
         dq[1::2] = rng.uniform(-5e-4, 5e-4, robot.n)
@@ -106,20 +84,87 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
         try:
             robot.check_q(q1, strict=True)
         except CtrqpError:
-            skipped += 1
+            yield None
             continue
-        for solver in solvers:
-            try:
-                t_kin, t_solve, t_step, result = one(solver, q1, shape)
-            except CtrqpError:
-                failures[solver.name] += 1
-                continue
-            rec = times[solver.name]
-            rec["kinematics"].append(t_kin)
-            rec["solve"].append(t_solve)
-            rec["step"].append(t_step)
-            rec["backend"].append(result.backend_time)
         done += 1
+        yield sets.Case(q=q1, wrench=np.zeros(6), previous=q, overlap=sets.overlapping(robot, q1))
+
+
+def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 0.5,
+               progress=None, legacy: bool = False, baseline: str | None = None) -> dict:
+    """Time ``samples`` control steps of the paper robot for TSGP and each QP backend.
+
+    The configurations are the honest set of :mod:`ctrqp.bench.sets` with exposed lengths
+    30..150 mm (the stack has hard joint limits): the previous control step's shape is solved
+    (untimed) and a step from the configuration, warm-started from that shape, is timed per
+    solver. ``legacy``: the first release's set (unloaded; the shape of a random
+    configuration, then a step of ``|d alpha| <= 0.01 rad``, ``|d beta| <= 0.5 mm`` from
+    it). The stack is scenario 1's: tip tracking toward a point 2 mm from the previous tip,
+    adaptive joint-limit weights with hard limits, and the joint-limit weighted tip VMI with
+    an adaptive gain. ``baseline`` names a copy of an earlier ctrqp (see
+    :func:`ctrqp.bench.mechanics.codes`) whose solvers run interleaved on the same
+    configurations (names suffixed ``" (baseline)"``).
+
+    ``backends`` (default: ``qpsolvers.available_solvers``) picks the QP backends;
+    ``progress`` is an optional callable ``progress(done, total)``. Returns a JSON-ready
+    dict: ``{"samples", "seed", "dt", "set", "overlap", "loaded", "machine", "stack",
+    "solvers": {name: {"step", "kinematics", "solve", "backend": {"median_ms", "p10_ms",
+    "p90_ms", "n"}, "failures"}}, "skipped"}``.
+    """
+    import qpsolvers
+
+    from ctrqp.bench.mechanics import codes, warm_up
+
+    if not isinstance(samples, (int, np.integer)) or samples < 1:
+        raise ValueError(f"samples must be a positive integer, got {samples!r}")
+    names = list(qpsolvers.available_solvers if backends is None else backends)
+    setups = [_setup(pkg, names, "" if k == 0 else " (baseline)")
+              for k, pkg in enumerate(codes(baseline))]
+    robot = setups[0]["robot"]
+    rng = np.random.default_rng(seed)
+    times = {name: {"step": [], "kinematics": [], "solve": [], "backend": []}
+             for code in setups for name, _ in code["solvers"]}
+    failures = dict.fromkeys(times, 0)
+
+    # warm-up: numba dispatch (chord and Newton paths), backend imports
+    warm_up(baseline)
+    for code in setups:
+        q0 = code["robot"].q_from(alpha=[0.0, 2.0, -1.0], gamma=[0.06, 0.05, 0.04])
+        shape0 = code["robot"].solve(q0)
+        code["tip"].set_target(shape0.tip_position + np.array([0.002, 0.0, 0.0]))
+        for _, solver in code["solvers"]:
+            _one(code, solver, q0 + 1e-3, None, shape0, dt)
+
+    if legacy:
+        drawn = list(_legacy_cases(robot, samples, rng))
+        cases = [c for c in drawn if c is not None]
+        skipped = len(drawn) - len(cases)
+    else:
+        cases = sets.honest_cases(robot, samples, seed, gamma_range=(0.03, 0.15))
+        skipped = 0
+    for done, case in enumerate(cases, start=1):
+        direction = rng.normal(size=3)
+        direction *= 0.002 / np.linalg.norm(direction)
+        for code in setups:
+            try:
+                previous = code["robot"].solve(case.previous, case.wrench)
+            except code["error"]:
+                for name, _ in code["solvers"]:
+                    failures[name] += 1
+                continue
+            code["tip"].set_target(previous.tip_position + direction)
+            for name, solver in code["solvers"]:
+                try:
+                    t_kin, t_solve, t_step, result = _one(code, solver, case.q, case.wrench,
+                                                          previous, dt)
+                except code["error"]:
+                    failures[name] += 1
+                    continue
+                rec = times[name]
+                rec["kinematics"].append(t_kin)
+                rec["solve"].append(t_solve)
+                rec["step"].append(t_step)
+                rec["backend"].append(result.backend_time)
         if progress is not None:
             progress(done, samples)
 
@@ -127,6 +172,8 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
         "samples": int(samples),
         "seed": int(seed),
         "dt": float(dt),
+        "set": "legacy" if legacy else "honest",
+        **sets.fractions(cases),
         "machine": {"platform": platform.platform(), "processor": platform.processor(),
                     "python": platform.python_version(), "numpy": np.__version__,
                     "cpus": os.cpu_count(),

@@ -44,6 +44,9 @@ from ctrqp.mechanics.jets import (
     sparsity,
 )
 
+INTEGRATOR = "RK4"
+"""Name of the fixed-step scheme (benchmark tables)."""
+
 IP = 9  # first index of p in the state
 ITH = 12  # first index of theta_2
 
