@@ -23,12 +23,13 @@ from ctrqp.mechanics.adaptive import evaluate_adaptive
 from ctrqp.mechanics.shape import Shape
 
 
-def first_order(robot, q, w, yu, *, integrator: str = "rk4", rtol: float = 1e-10):
+def first_order(robot, q, w, yu, *, integrator: str = "fixed", rtol: float = 1e-10):
     """``E`` (6 x NX twists), ``B`` (n+2 x NX) and the RHS count of one first-order IVP at
-    ``x = [q, w, y_u(0)]`` (not necessarily a BVP solution)."""
+    ``x = [q, w, y_u(0)]`` (not necessarily a BVP solution), integrated by the core's
+    fixed-step scheme (``"fixed"``) or SciPy (``"RK45"``, ``"RK23"``, ``"DOP853"``)."""
     nx = robot.dof + 6 + robot.n + 2
     S1 = np.eye(nx)
-    if integrator == "rk4":
+    if integrator == "fixed":
         Y, b, _, _, evals = core.evaluate(robot.tube_table, q, w, yu, S1, 0, np.zeros(0),
                                           robot.max_step)
     else:
@@ -44,7 +45,7 @@ def _jacobians(E, B, nq, Binv_Bqw):
     return JC[:, :nq], JC[:, nq:]
 
 
-def paper_hessians(shape: Shape, *, h: float = 1e-6, integrator: str = "rk4",
+def paper_hessians(shape: Shape, *, h: float = 1e-6, integrator: str = "fixed",
                    rtol: float = 1e-10):
     """The paper's finite-difference Hessians at a solved ``shape``.
 

@@ -83,22 +83,27 @@ def test_sparse_product_equals_dense(rng, dirs):
     np.testing.assert_allclose(T[4], T[3], rtol=1e-14, atol=1e-14)
 
 
-def test_fused_first_order_rhs_equals_generic_jets(rng):
+@pytest.mark.parametrize(("m", "r"), [(0, 0), (5, 0), (17, 0), (12, 6), (7, 3), (9, 9)])
+def test_fused_rhs_equals_generic_jets(rng, m, r):
+    """The hand-fused kernels (values, first order, second order) against the generic jet
+    right-hand side, on random jets and every present / curved pattern kind. The length and
+    force jets carry first order only, as in the core."""
     robot = ctrqp.paper_robot()
     tp = robot.tube_table
+    n = robot.n
     present = np.array([[1, 1, 1], [1, 1, 0], [1, 0, 0], [1, 1, 1]], np.bool_)
     curved = np.array([[1, 1, 1], [0, 1, 0], [1, 0, 0], [0, 0, 0]], np.bool_)
-    for m in (5, 17):
-        T = rng.normal(size=(core.work_rows(3), 1 + m))
-        y, d, wk = 18, 60, 150
-        sp = np.zeros((4, m + 1), np.int64)
-        for g in range(present.shape[0]):
-            T1, T2 = T.copy(), T.copy()
-            core.rhs(T1, y, d, g, tp, present, curved, m, 0, wk, sp)
-            core.rhs_first_order(T2, y, d, g, tp, present, curved, m, wk)
-            rows = slice(d, d + core.state_size(3))
-            np.testing.assert_allclose(T2[rows], T1[rows], rtol=1e-13,
-                                       atol=1e-13 * np.abs(T1[rows]).max())
+    T = rng.normal(size=(core.work_rows(n), 1 + m + jets.pair_count(m, r)))
+    T[:3 * n + 9, 1 + m:] = 0.0  # inputs and length: no second order
+    y, d, wk = 18, 60, 150
+    sp = np.zeros((4, m + 1), np.int64)
+    rows = slice(d, d + core.state_size(n))
+    for g in range(present.shape[0]):
+        T1, T2 = T.copy(), T.copy()
+        core.rhs(T1, y, d, g, tp, present, curved, m, r, wk, sp)
+        core.evaluate_rhs(T2, y, d, g, tp, present, curved, m, r, wk, sp)
+        np.testing.assert_allclose(T2[rows], T1[rows], rtol=1e-13,
+                                   atol=1e-13 * np.abs(T1[rows]).max())
 
 
 def test_layout_segments_and_ties():

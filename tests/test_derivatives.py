@@ -17,6 +17,7 @@ import scipy.linalg
 
 import ctrqp
 from ctrqp import finite_difference as fd
+from ctrqp.bench.mechanics import reference_kinematics
 from ctrqp.derivatives import kinematics_at
 
 ROBOT = ctrqp.paper_robot()
@@ -108,8 +109,8 @@ def test_body_point_jacobians(case):
         assert rel(kin.point_Jp[j], Jp) < 1e-6
         assert rel(kin.point_J[j], J) < 1e-6
     # a point at the tip's arc length: a fixed s does not move with beta_1, the tip does
-    # (by the tangent R e3); the other columns agree up to the RK4 truncation error (the
-    # extra breakpoint changes the grid)
+    # (by the tangent R e3); the other columns agree up to the truncation error (the extra
+    # breakpoint changes the grid)
     tip = kinematics_at(kin.shape, points=[kin.shape.length])
     others = [k for k in range(ROBOT.dof) if k != 1]
     assert rel(tip.point_Jp[0][:, others], kin.Jp[:, others]) < 1e-6
@@ -146,7 +147,7 @@ def test_hessians_against_jacobian_differences(case):
 
 def test_paper_fd_baseline_matches_with_same_integrator(case):
     """The paper's FD baseline (perturbed first-order IVPs, eqs. hessian_intermedia,
-    grad_J_C) and derivative propagation agree when both use the same RK4 grid."""
+    grad_J_C) and derivative propagation agree when both use the same fixed-step grid."""
     _, kin = case
     J, C, dJ, dC, evals = fd.paper_hessians(kin.shape, h=1e-6)
     assert rel(J, kin.J) < 1e-12
@@ -157,20 +158,29 @@ def test_paper_fd_baseline_matches_with_same_integrator(case):
 
 
 def test_against_scipy_tight_reference():
-    """The whole chain against SciPy DOP853 at rtol 1e-10 (independent integrator): the
-    difference is the RK4 truncation error at the default step bound (it falls ~16x per
-    halving of ``max_step``, checked below)."""
+    """The whole chain against SciPy DOP853 at rtol 1e-10 (independent integrator): the paper's
+    finite differences on DOP853 agree to their own accuracy; the same derivative propagation
+    on DOP853 (:func:`ctrqp.bench.mechanics.reference_kinematics`) shows the truncation error
+    of the fixed-step scheme, which falls more than 40x per halving of ``max_step`` (sixth
+    order; RK4 would give 16x)."""
     alpha, gamma, wrench = CASES["force"]
     q = ROBOT.q_from(alpha, gamma)
     kin = ROBOT.kinematics(q, wrench, hessians=True)
     J, C, dJ, dC, _ = fd.paper_hessians(kin.shape, h=1e-5, integrator="DOP853", rtol=1e-10)
-    assert rel(kin.J, J) < 5e-6
-    assert rel(kin.C, C) < 5e-6
-    assert rel(kin.dJ, dJ) < 2e-5
-    assert rel(kin.dC, dC) < 2e-5
-    fine = ctrqp.paper_robot(max_step=ROBOT.max_step / 2).kinematics(q, wrench, hessians=True)
-    assert 8 < rel(kin.J, J) / rel(fine.J, J) < 32
-    assert 8 < rel(kin.dJ, dJ) / rel(fine.dJ, dJ) < 32
+    assert rel(kin.J, J) < 1e-6
+    assert rel(kin.C, C) < 1e-6
+    assert rel(kin.dJ, dJ) < 1e-5
+    assert rel(kin.dC, dC) < 1e-5
+    tip, ref = reference_kinematics(kin.shape)
+    errors = []
+    for step in (0.006, 0.003):
+        k = ctrqp.paper_robot(max_step=step).kinematics(q, wrench, hessians=True,
+                                                        guess=kin.shape)
+        errors.append([np.linalg.norm(k.shape.tip_position - tip), rel(k.J, ref.J),
+                       rel(k.C, ref.C), rel(k.dJ, ref.dJ), rel(k.dC, ref.dC)])
+    coarse, fine = np.array(errors)
+    assert np.all(coarse < [1e-8, 1e-6, 1e-6, 1e-5, 1e-5]), coarse
+    assert np.all(coarse / fine > 40.0), coarse / fine
 
 
 def test_bvp_reference_functions(case):

@@ -25,7 +25,7 @@ UNIT = 0.01  # m: segment lengths of the convergence-order configuration are mul
 
 # --------------------------------------------------------------------------- helpers
 def refined(robot: Robot, k: int) -> Robot:
-    """``robot`` with a finer or coarser fixed RK4 grid, ``k`` steps per ``UNIT`` of arc length.
+    """``robot`` with a finer or coarser fixed-step grid, ``k`` steps per ``UNIT`` of arc length.
 
     Works with either resolution parameter of :class:`Robot`: ``max_step`` (m; a segment of
     length ``L`` gets ``ceil(L / max_step)`` steps) or ``steps`` (per segment). The tiny
@@ -113,7 +113,8 @@ def check_shape_consistency(robot, q, wrench, shape, *, accurate=True):
     np.testing.assert_allclose(shape.tip[:3, :3], shape.rotations[-1], atol=0)
     np.testing.assert_allclose(shape.tip[3], [0, 0, 0, 1], atol=0)
     if accurate:
-        # RK4 does not keep R orthonormal: the drift is of the size of its truncation error
+        # the fixed-step scheme does not keep R orthonormal: the drift is of the size of its
+        # truncation error
         eye = np.broadcast_to(np.eye(3), shape.rotations.shape)
         np.testing.assert_allclose(np.einsum("nji,njk->nik", shape.rotations, shape.rotations),
                                    eye, atol=1e-6)
@@ -401,22 +402,23 @@ def test_reference_shapes_are_consistent(reference_results):
 # --------------------------------------------------------------------------- convergence order
 @pytest.mark.parametrize("loaded", [False, True])
 def test_fixed_step_convergence_order(loaded):
-    """RK4: the tip error against a fine solution falls ~16x per doubling of the step count.
+    """The sixth-order scheme: the tip error against a fine solution falls ~64x per doubling
+    of the step count (RK4's would fall 16x).
 
     The configuration's segment lengths (30, 40, 10, 30, 10, 30 mm) are multiples of UNIT, so
     every segment's step count doubles exactly."""
     base = paper_robot()
     q = base.q_from([0.3, 2.0, -1.0], [0.03, 0.04, 0.08])
     wrench = np.array([0.1, -0.05, 0.02, 1e-3, -2e-3, 5e-4]) if loaded else None
-    best = refined(base, 256).solve(q, wrench)
+    best = refined(base, 64).solve(q, wrench)
     tip, _ = reference_tip(base, q, wrench, best.y_u0)
     assert np.linalg.norm(best.tip_position - tip[:3, 3]) <= 1e-10  # the fine one is right
     errors = []
-    for k in (2, 4, 8, 16):
+    for k in (1, 2, 4):
         shape = refined(base, k).solve(q, wrench, guess=best)
         errors.append(np.linalg.norm(shape.tip_position - best.tip_position))
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
-    assert np.all((ratios >= 10.0) & (ratios <= 22.0)), (errors, ratios)
+    assert np.all((ratios >= 40.0) & (ratios <= 90.0)), (errors, ratios)
 
 
 # --------------------------------------------------------------------------- warm starts

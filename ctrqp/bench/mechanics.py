@@ -222,18 +222,18 @@ def fk(samples: int = 100, seed: int = 0, json_path: str | None = None, quiet: b
 
 
 HESSIAN_COLUMNS = (
-    ("DP 6mm", "dp", "core", 0.006),
-    ("DP 3mm", "dp", "core", 0.003),
-    ("DP 1.5mm", "dp", "core", 0.0015),
-    ("FD 6mm", "fd", "rk4", 0.006),
-    ("FD 3mm", "fd", "rk4", 0.003),
-    ("FD 1.5mm", "fd", "rk4", 0.0015),
+    ("DP 6mm", "dp", "fixed", 0.006),
+    ("DP 3mm", "dp", "fixed", 0.003),
+    ("DP 1.5mm", "dp", "fixed", 0.0015),
+    ("FD 6mm", "fd", "fixed", 0.006),
+    ("FD 3mm", "fd", "fixed", 0.003),
+    ("FD 1.5mm", "fd", "fixed", 0.0015),
     ("FD RK45", "fd", "RK45", 1e-6),
     ("FD RK23", "fd", "RK23", 1e-6),
     ("FD DOP853", "fd", "DOP853", 1e-6),
 )
-"""Table 3 columns: (label, method, integrator, max_step or rtol); ``core`` / ``rk4`` is the
-fixed-step core (derivative propagation / the paper's finite differences on its grid)."""
+"""Table 3 columns: (label, method, integrator, max_step or rtol); ``fixed`` is the core's
+fixed-step scheme (derivative propagation, or the paper's finite differences on its grid)."""
 
 
 def _hessian_set(pkg, case):
@@ -267,7 +267,7 @@ def _hessian_case(args):
         return out
     ref = reference_kinematics(shapes[0])[1]
     for label, method, integrator, setting in columns:
-        col_robot = paper_robot(max_step=setting if integrator in ("core", "rk4")
+        col_robot = paper_robot(max_step=setting if integrator == "fixed"
                                 else DEFAULT_MAX_STEP)
         col_shape = col_robot.solve(case.q, case.wrench, guess=shapes[0])
         if method == "dp":
@@ -275,8 +275,8 @@ def _hessian_case(args):
             dJ, dC, evals = res.dJ, res.dC, res.rhs_evaluations
         else:
             t, res = _timed(lambda s=col_shape, i=integrator, r=setting: fd.paper_hessians(
-                s, h=1e-6 if i == "rk4" else 1e-5, integrator=i, rtol=r),
-                repeat=3 if integrator == "rk4" else 1)
+                s, h=1e-6 if i == "fixed" else 1e-5, integrator=i, rtol=r),
+                repeat=3 if integrator == "fixed" else 1)
             _, _, dJ, dC, evals = res
         err = max(_rel(dJ, ref.dJ), _rel(dC, ref.dC))
         out[label] = (t, evals, err)
@@ -300,7 +300,7 @@ def _table3(result: dict, rows: list) -> list[str]:
     width = 12
     return [f"Table 3 (derivatives at a solved shape) on {result['subset']} configurations, "
             f"errors against DOP853 (rtol {REFERENCE_RTOL:g}); DP: {core.INTEGRATOR}, "
-            f"FD: the paper's differences on RK4 or SciPy:",
+            f"FD: the paper's differences on the same grid or SciPy:",
             f"{'':28}" + "".join(f"{c[0]:>{width}}" for c in HESSIAN_COLUMNS),
             f"{'median time (ms)':28}" + "".join(
                 f"{cols[c[0]]['time_ms']['median']:>{width}.3g}" for c in HESSIAN_COLUMNS),

@@ -1,4 +1,5 @@
-"""Numba core of the Cosserat-rod model: segments, right-hand side, RK4, boundary residual.
+"""Numba core of the Cosserat-rod model: segments, right-hand side, fixed-step Runge-Kutta,
+boundary residual.
 
 State ``y`` (all jets, see :mod:`ctrqp.mechanics.jets`), for ``n`` tubes::
 
@@ -24,13 +25,13 @@ of the configuration in which that order holds (always finite).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
+from ctrqp.mechanics.fused import rhs as fused_rhs
 from ctrqp.mechanics.jets import (
     FASTMATH,
+    NRT,
     jaxpy,
     jcross,
     jfma,
@@ -43,18 +44,24 @@ from ctrqp.mechanics.jets import (
     pair_count,
     sparsity,
 )
+from ctrqp.mechanics.state import IP, ITH, state_size
+from ctrqp.mechanics.tableau import RK6
 
-INTEGRATOR = "RK4"
+TABLEAU = RK6
+"""The fixed-step scheme ``(A, b)`` (see :mod:`ctrqp.mechanics.tableau`)."""
+
+STAGES = TABLEAU[1].shape[1]
+"""Right-hand-side evaluations per step."""
+
+INTEGRATOR = "RK6"
 """Name of the fixed-step scheme (benchmark tables)."""
 
-IP = 9  # first index of p in the state
-ITH = 12  # first index of theta_2
+STEP_BOUND = 0.009
+"""Step bound (m) for :data:`TABLEAU` from the accuracy study (README): against SciPy DOP853
+on the honest benchmark set, tip 5e-9 m, J 2e-7, C 1.2e-7, dJ 5.5e-7, dC 5e-7 (relative) with
+0.46x the right-hand-side evaluations of the first release's RK4 at 3 mm (tip 2.4e-8 m,
+J 9e-7, C 1.1e-6, dJ 1.2e-5, dC 9.1e-6). The robots' default ``max_step`` should be this."""
 
-
-@njit(cache=True, fastmath=FASTMATH)
-def state_size(n):
-    """Number of state entries for ``n`` tubes."""
-    return 13 + 2 * n
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -133,12 +140,14 @@ def layout(tp, q):
     return s_dep, e_dep, present, curved, nominal
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
 def rhs(T, y, d, g, tp, present, curved, M, R, wk, sp):
     """``T[d:d+NS] = L f(T[y:y+NS])`` on segment ``g`` (eqs. ode_kinematics,
-    kinematics_relations), in jets. Inputs ``X`` sit at rows 0.., the length jet at row NX,
-    scratch rows at ``wk``; ``sp`` (4 x (M + 1) integers) is scratch for the sparsity of the
-    length and force jets (see :func:`~ctrqp.mechanics.jets.jmul_sparse`)."""
+    kinematics_relations) composed of generic jet operations: the reference that the fused
+    kernels of :mod:`ctrqp.mechanics.fused` (:func:`evaluate_rhs`) are tested against. Inputs
+    ``X`` sit at rows 0.., the length jet at row NX, scratch rows at ``wk``; ``sp``
+    (4 x (M + 1) integers) is scratch for the sparsity of the length and force jets (see
+    :func:`~ctrqp.mechanics.jets.jmul_sparse`)."""
     n = tp.shape[0]
     lj = 3 * n + 8
     iF = 2 * n
@@ -227,140 +236,7 @@ def rhs(T, y, d, g, tp, present, curved, M, R, wk, sp):
             jmul_sparse(T, dmx, lj, rtf, 1.0, True, M, R, sp, 0)
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def rhs_first_order(T, y, d, g, tp, present, curved, M, wk):
-    """:func:`rhs` for jets without second order (``R = 0``), fused by hand: the values as
-    scalars, then one pass per direction with the linearised right-hand side (eq. EV).
-
-    It computes exactly what :func:`rhs` does (checked by the tests) 2-4x faster, because
-    the generic jet routines pay a loop per operation; the shooting Newton iterations and the
-    first-order pass of the Jacobian run on it.
-    """
-    n = tp.shape[0]
-    lj = 3 * n + 8
-    iF = 2 * n
-    iuz = ITH + n - 1
-    im = iuz + n
-    uiy_row = wk + 10 + 2 * n  # per-tube u_iy values in column 0
-    K = 0.0
-    for i in range(n):
-        if present[g, i]:
-            K += tp[i, 0]
-    invK = 1.0 / K
-    L = T[lj, 0]
-    mx = T[y + im, 0]
-    my = T[y + im + 1, 0]
-    uz1 = T[y + iuz, 0]
-    ux = invK * mx
-    uy = invK * my
-    if curved[g, 0]:
-        ux += tp[0, 0] * tp[0, 2] * invK
-    for i in range(1, n):
-        if curved[g, i]:
-            th = T[y + ITH + i - 1, 0]
-            si = math.sin(th)
-            ci = math.cos(th)
-            T[wk + 8 + 2 * i, 0] = si
-            T[wk + 9 + 2 * i, 0] = ci
-            w = tp[i, 0] * tp[i, 2] * invK
-            ux += w * ci
-            uy += w * si
-    mz = 0.0
-    for i in range(n):
-        if present[g, i]:
-            mz += tp[i, 1] * T[y + iuz + i, 0]
-    for i in range(n):
-        if curved[g, i]:
-            if i == 0:
-                uiy = uy
-            else:
-                uiy = T[wk + 9 + 2 * i, 0] * uy - T[wk + 8 + 2 * i, 0] * ux
-            T[uiy_row + i, 0] = uiy
-            T[d + iuz + i, 0] = -tp[i, 2] * tp[i, 0] / tp[i, 1] * L * uiy
-        else:
-            T[d + iuz + i, 0] = 0.0
-    for i in range(1, n):
-        T[d + ITH + i - 1, 0] = L * (T[y + iuz + i, 0] - uz1) if present[g, i] else 0.0
-    uxL = L * ux
-    uyL = L * uy
-    uzL = L * uz1
-    rtfx = 0.0
-    rtfy = 0.0
-    for r in range(3):
-        R0 = T[y + 3 * r, 0]
-        R1 = T[y + 3 * r + 1, 0]
-        R2 = T[y + 3 * r + 2, 0]
-        T[d + 3 * r, 0] = R1 * uzL - R2 * uyL
-        T[d + 3 * r + 1, 0] = R2 * uxL - R0 * uzL
-        T[d + 3 * r + 2, 0] = R0 * uyL - R1 * uxL
-        T[d + IP + r, 0] = L * R2
-        rtfx += R0 * T[iF + r, 0]
-        rtfy += R1 * T[iF + r, 0]
-    T[d + im, 0] = uzL * my - uyL * mz + L * rtfy
-    T[d + im + 1, 0] = uxL * mz - uzL * mx - L * rtfx
-    for k in range(1, M + 1):
-        Lk = T[lj, k]
-        mxk = T[y + im, k]
-        myk = T[y + im + 1, k]
-        uz1k = T[y + iuz, k]
-        uxk = invK * mxk
-        uyk = invK * myk
-        for i in range(1, n):
-            if curved[g, i]:
-                thk = T[y + ITH + i - 1, k]
-                w = tp[i, 0] * tp[i, 2] * invK
-                uxk -= w * T[wk + 8 + 2 * i, 0] * thk
-                uyk += w * T[wk + 9 + 2 * i, 0] * thk
-        mzk = 0.0
-        for i in range(n):
-            if present[g, i]:
-                mzk += tp[i, 1] * T[y + iuz + i, k]
-        for i in range(n):
-            if curved[g, i]:
-                if i == 0:
-                    uiyk = uyk
-                else:
-                    si = T[wk + 8 + 2 * i, 0]
-                    ci = T[wk + 9 + 2 * i, 0]
-                    thk = T[y + ITH + i - 1, k]
-                    uiyk = -si * thk * uy + ci * uyk - ci * thk * ux - si * uxk
-                T[d + iuz + i, k] = -tp[i, 2] * tp[i, 0] / tp[i, 1] * (
-                    Lk * T[uiy_row + i, 0] + L * uiyk)
-            else:
-                T[d + iuz + i, k] = 0.0
-        for i in range(1, n):
-            if present[g, i]:
-                T[d + ITH + i - 1, k] = (Lk * (T[y + iuz + i, 0] - uz1)
-                                         + L * (T[y + iuz + i, k] - uz1k))
-            else:
-                T[d + ITH + i - 1, k] = 0.0
-        uxLk = Lk * ux + L * uxk
-        uyLk = Lk * uy + L * uyk
-        uzLk = Lk * uz1 + L * uz1k
-        rtfxk = 0.0
-        rtfyk = 0.0
-        for r in range(3):
-            R0 = T[y + 3 * r, 0]
-            R1 = T[y + 3 * r + 1, 0]
-            R2 = T[y + 3 * r + 2, 0]
-            R0k = T[y + 3 * r, k]
-            R1k = T[y + 3 * r + 1, k]
-            R2k = T[y + 3 * r + 2, k]
-            T[d + 3 * r, k] = R1k * uzL + R1 * uzLk - R2k * uyL - R2 * uyLk
-            T[d + 3 * r + 1, k] = R2k * uxL + R2 * uxLk - R0k * uzL - R0 * uzLk
-            T[d + 3 * r + 2, k] = R0k * uyL + R0 * uyLk - R1k * uxL - R1 * uxLk
-            T[d + IP + r, k] = Lk * R2 + L * R2k
-            Fr = T[iF + r, 0]
-            Frk = T[iF + r, k]
-            rtfxk += R0k * Fr + R0 * Frk
-            rtfyk += R1k * Fr + R1 * Frk
-        T[d + im, k] = (uzLk * my + uzL * myk - uyLk * mz - uyL * mzk + Lk * rtfy
-                        + L * rtfyk)
-        T[d + im + 1, k] = (uxLk * mz + uxL * mzk - uzLk * mx - uzL * mxk - Lk * rtfx
-                            - L * rtfxk)
-
-
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
 def initial_state(T, y, n, M, R, wk):
     """Initial conditions (eq. initial_cond) from the input jets at rows 0.. of ``T``."""
     NC = T.shape[1]
@@ -397,7 +273,7 @@ def initial_state(T, y, n, M, R, wk):
         T[y + im + 1, k] = T[iyu + n + 1, k]
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
 def moving_length(T, row, s_dep, w_s, e_dep, w_e, value):
     """Length jet ``w_s beta_s + w_e beta_e + const`` into ``row`` (inputs at rows 0..); the
     value part is ``value`` (the constant is implied by it)."""
@@ -415,8 +291,9 @@ STEP_OFFSET = 0.381966
 
 @njit(cache=True, fastmath=FASTMATH)
 def segment_steps(length, max_step):
-    """RK4 steps on a segment: ``ceil(length / max_step - STEP_OFFSET)``, at least 2 (1 for an
-    empty segment).
+    """Steps on a segment: ``ceil(length / max_step - STEP_OFFSET)``, at least 2 (1 for an
+    empty segment; a single step of the sixth-order scheme on a strongly curved tip segment
+    was the largest error of the accuracy study).
 
     The count is fixed by the nominal configuration, so that the derivatives are those of the
     discrete scheme. It changes where a segment length crosses ``(k + STEP_OFFSET) max_step``
@@ -428,51 +305,85 @@ def segment_steps(length, max_step):
     return max(2, int(np.ceil(length / max_step - STEP_OFFSET)))
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
 def evaluate_rhs(T, y, d, g, tp, present, curved, M, R, wk, sp):
-    """The right-hand side in jets: the fused first-order version when ``R == 0``."""
-    if R == 0:
-        rhs_first_order(T, y, d, g, tp, present, curved, M, wk)
+    """The right-hand side in jets: the hand-fused kernels (:func:`ctrqp.mechanics.fused.rhs`,
+    equal to :func:`rhs`)."""
+    fused_rhs(T, y, d, g, tp, present, curved, M, R, wk, sp)
+
+
+@njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
+def _pass(F, dst, src, size, used, c0, k0, c1, k1, c2, k2):
+    """``F[dst:] = F[src:] + c0 F[k0:] (+ c1 F[k1:] + c2 F[k2:])`` over ``size`` entries."""
+    if used == 3:
+        for e in range(size):
+            F[dst + e] = F[src + e] + c0 * F[k0 + e] + c1 * F[k1 + e] + c2 * F[k2 + e]
+    elif used == 2:
+        for e in range(size):
+            F[dst + e] = F[src + e] + c0 * F[k0 + e] + c1 * F[k1 + e]
     else:
-        rhs(T, y, d, g, tp, present, curved, M, R, wk, sp)
+        for e in range(size):
+            F[dst + e] = F[src + e] + c0 * F[k0 + e]
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def rk4_step(T, y, out, h, g, tp, present, curved, M, R, stages, sp):
-    """One RK4 step of size ``h`` (in the normalised parameter) from rows ``y`` into rows
-    ``out`` (may equal ``y``); ``stages`` is the first of the 5 state blocks of scratch
-    (``yt, k1..k4``) followed by the RHS scratch rows; ``sp`` see :func:`rhs`."""
+@njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
+def combine(F, NC, o, y, h, weights, row, count, K, NS):
+    """``T[o:o+NS] = T[y:y+NS] + h sum_j weights[row, j] T[K_j:K_j+NS]`` over the stage blocks
+    ``K_j = K + j NS``, ``j < count`` (zero weights skipped, terms added in order; ``o`` may
+    equal ``y``), on ``F``, the flat view of ``T`` (``NC`` columns), where a block of rows is
+    one contiguous run: up to three terms per pass over it (unsigned offsets, so that the
+    compiler can vectorise the passes)."""
+    size = np.uint64(NS * NC)
+    src = np.uint64(y * NC)
+    dst = np.uint64(o * NC)
+    zero = np.uint64(0)
+    used = 0
+    c0 = c1 = c2 = 0.0
+    k0 = k1 = k2 = zero
+    for j in range(count):
+        if weights[row, j] == 0.0:
+            continue
+        c = h * weights[row, j]
+        k = np.uint64((K + j * NS) * NC)
+        if used == 0:
+            c0, k0 = c, k
+        elif used == 1:
+            c1, k1 = c, k
+        else:
+            c2, k2 = c, k
+        used += 1
+        if used == 3:
+            _pass(F, dst, src, size, used, c0, k0, c1, k1, c2, k2)
+            src = dst
+            used = 0
+    if used > 0:
+        _pass(F, dst, src, size, used, c0, k0, c1, k1, c2, k2)
+
+
+@njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
+def rk_step(T, F, A, b, y, out, h, g, tp, present, curved, M, R, stages, sp):
+    """One step of size ``h`` (in the normalised parameter) of the explicit Runge-Kutta
+    tableau ``(A, b)`` from rows ``y`` into rows ``out`` (may equal ``y``); ``F`` is the flat
+    view of ``T``; ``stages`` is the first of the ``1 + s`` state blocks of scratch (the
+    stage input, then the ``s`` stage derivatives) followed by the RHS scratch rows; ``sp``
+    see :func:`rhs`."""
     NS = state_size(tp.shape[0])
-    NC = T.shape[1]
+    s = b.shape[1]
     yt = stages
-    k1 = yt + NS
-    k2 = k1 + NS
-    k3 = k2 + NS
-    k4 = k3 + NS
-    wk = k4 + NS
-    evaluate_rhs(T, y, k1, g, tp, present, curved, M, R, wk, sp)
-    for r in range(NS):
-        for k in range(NC):
-            T[yt + r, k] = T[y + r, k] + 0.5 * h * T[k1 + r, k]
-    evaluate_rhs(T, yt, k2, g, tp, present, curved, M, R, wk, sp)
-    for r in range(NS):
-        for k in range(NC):
-            T[yt + r, k] = T[y + r, k] + 0.5 * h * T[k2 + r, k]
-    evaluate_rhs(T, yt, k3, g, tp, present, curved, M, R, wk, sp)
-    for r in range(NS):
-        for k in range(NC):
-            T[yt + r, k] = T[y + r, k] + h * T[k3 + r, k]
-    evaluate_rhs(T, yt, k4, g, tp, present, curved, M, R, wk, sp)
-    h6 = h / 6.0
-    for r in range(NS):
-        for k in range(NC):
-            T[out + r, k] = T[y + r, k] + h6 * (T[k1 + r, k] + 2.0 * (T[k2 + r, k] + T[k3 + r, k])
-                                                + T[k4 + r, k])
+    K = yt + NS
+    wk = K + s * NS
+    NC = T.shape[1]
+    evaluate_rhs(T, y, K, g, tp, present, curved, M, R, wk, sp)
+    for i in range(1, s):
+        combine(F, NC, yt, y, h, A, i, i, K, NS)
+        evaluate_rhs(T, yt, K + i * NS, g, tp, present, curved, M, R, wk, sp)
+    combine(F, NC, out, y, h, b, 0, s, K, NS)
 
 
 @njit(cache=True, fastmath=FASTMATH)
 def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
-    """Integrate the jets from ``s = 0`` to the tip (fixed-step RK4, see :func:`segment_steps`).
+    """Integrate the jets from ``s = 0`` to the tip (fixed steps of :data:`TABLEAU`, see
+    :func:`segment_steps`).
 
     ``T`` holds the input jets ``X`` in rows ``0 .. 3n+7`` and room for the state and
     scratch (see :func:`work_rows`). Writes the state values after every step into ``path``
@@ -490,6 +401,8 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
     stages = yp + NS
     s_dep, e_dep, present, curved, nominal = layout(tp, q)
     sp = np.zeros((4, M + 1), np.int64)
+    F = T.reshape(T.size)
+    A, b = TABLEAU
     initial_state(T, y, n, M, R, stages)
     s_now = 0.0
     row = 0
@@ -509,15 +422,15 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
                 sigma = step * h
                 moving_length(T, lj, s_dep[g], -(1.0 - sigma), e_dep[g], -sigma,
                               points[nxt] - s_now)
-                rk4_step(T, y, yp, 1.0, g, tp, present, curved, M, R, stages, sp)
-                evals += 4
+                rk_step(T, F, A, b, y, yp, 1.0, g, tp, present, curved, M, R, stages, sp)
+                evals += STAGES
                 for r in range(NS):
                     for k in range(T.shape[1]):
                         Ypts[nxt, r, k] = T[yp + r, k]
                 nxt += 1
             moving_length(T, lj, s_dep[g], -1.0, e_dep[g], 1.0, nominal[g])
-            rk4_step(T, y, y, h, g, tp, present, curved, M, R, stages, sp)
-            evals += 4
+            rk_step(T, F, A, b, y, y, h, g, tp, present, curved, M, R, stages, sp)
+            evals += STAGES
             s_now = s_next
             if nominal[g] > 0.0:
                 row += 1
@@ -530,7 +443,7 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
 @njit(cache=True, fastmath=FASTMATH)
 def work_rows(n):
     """Rows of the jet array ``T`` used by :func:`integrate`."""
-    return 3 * n + 8 + 1 + 7 * state_size(n) + 10 + 3 * n
+    return 3 * n + 8 + 1 + (3 + STAGES) * state_size(n) + 10 + 3 * n
 
 
 @njit(cache=True, fastmath=FASTMATH)
