@@ -96,21 +96,20 @@ def check_points(shape: Shape, points: Sequence[float] | None) -> np.ndarray:
 
 
 @njit(cache=True)
+def _dot_rows(Y, ca, i, Yb, cb, j):
+    """Row ``i`` of ``R_a`` times row ``j`` of ``R_b`` (rotations row-major in rows 0..8 of
+    column ``ca`` of ``Y`` and ``cb`` of ``Yb``)."""
+    return (Y[3 * i, ca] * Yb[3 * j, cb] + Y[3 * i + 1, ca] * Yb[3 * j + 1, cb]
+            + Y[3 * i + 2, ca] * Yb[3 * j + 2, cb])
+
+
+@njit(cache=True)
 def _omega(Y, ca, Yb, cb):
-    """``vee(skew(R_a R_b^T))`` with ``R_a`` from column ``ca`` of ``Y`` and ``R_b`` from
-    column ``cb`` of ``Yb`` (row-major rotation in rows 0..8)."""
-    out = np.empty(3)
-    A = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            acc = 0.0
-            for k in range(3):
-                acc += Y[3 * i + k, ca] * Yb[3 * j + k, cb]
-            A[i, j] = acc
-    out[0] = 0.5 * (A[2, 1] - A[1, 2])
-    out[1] = 0.5 * (A[0, 2] - A[2, 0])
-    out[2] = 0.5 * (A[1, 0] - A[0, 1])
-    return out
+    """``vee(skew(R_a R_b^T))`` (a 3-tuple) with ``R_a`` from column ``ca`` of ``Y`` and
+    ``R_b`` from column ``cb`` of ``Yb``."""
+    return (0.5 * (_dot_rows(Y, ca, 2, Yb, cb, 1) - _dot_rows(Y, ca, 1, Yb, cb, 2)),
+            0.5 * (_dot_rows(Y, ca, 0, Yb, cb, 2) - _dot_rows(Y, ca, 2, Yb, cb, 0)),
+            0.5 * (_dot_rows(Y, ca, 1, Yb, cb, 0) - _dot_rows(Y, ca, 0, Yb, cb, 1)))
 
 
 @njit(cache=True)
@@ -165,12 +164,14 @@ def second_order_twists(Y0, Y1, Y2, index, nq):
     dP = np.empty((3, m, nq))
     omegas = np.empty((m, 3))
     for k in range(m):
-        omegas[k] = _omega(Y1, k, Y0c, 0)
+        omegas[k, 0], omegas[k, 1], omegas[k, 2] = _omega(Y1, k, Y0c, 0)
     for k in range(m):
-        om = omegas[k]
+        om = (omegas[k, 0], omegas[k, 1], omegas[k, 2])
         for a in range(nq):
             c = index[k, a]
-            d_om = _omega(Y2, c, Y0c, 0) + _omega(Y1, k, Y1, a)
+            w2 = _omega(Y2, c, Y0c, 0)
+            w11 = _omega(Y1, k, Y1, a)
+            d_om = (w2[0] + w11[0], w2[1] + w11[1], w2[2] + w11[2])
             pka = Y2[9:12, c]
             pa = Y1[9:12, a]
             dv0 = pka[0] - (d_om[1] * p[2] - d_om[2] * p[1]) - (om[1] * pa[2] - om[2] * pa[1])
@@ -182,6 +183,43 @@ def second_order_twists(Y0, Y1, Y2, index, nq):
             for i in range(3):
                 dT[3 + i, k, a] = d_om[i]
                 dP[i, k, a] = pka[i]
+    return dT, dP
+
+
+@njit(cache=True)
+def first_pass(Y, b, Yp, m):
+    """Eliminate the shooting unknowns after pass 1 (eqs. IVP_boundary_constr, Jacob_derive):
+    ``Z = d y_u(0) / d(q, w) = -B_u^-1 [B_q B_w]`` from the boundary jets ``b``, then the twist
+    and position columns of the tip state ``Y`` and of the body-point states ``Yp`` (row 0 the
+    tip). Returns ``(Z, states, twists (P+1 x 6 x m), positions (P+1 x 3 x m))``."""
+    Z = -np.linalg.solve(np.ascontiguousarray(b[:, 1 + m:]), np.ascontiguousarray(b[:, 1:1 + m]))
+    count = Yp.shape[0] + 1
+    states = np.empty((count, Y.shape[0], Y.shape[1]))
+    states[0] = Y
+    states[1:] = Yp
+    twists = np.empty((count, 6, m))
+    positions = np.empty((count, 3, m))
+    for j in range(count):
+        Yj = states[j]
+        total = Yj[:, 1:1 + m] + np.ascontiguousarray(Yj[:, 1 + m:]) @ Z
+        twists[j], positions[j] = first_order_twists(Yj[:, 0].copy(), total)
+    return Z, states, twists, positions
+
+
+@njit(cache=True)
+def second_pass(Y2, b2, Yp2, states, Bu, index, nq, m):
+    """After pass 2 (second order along the total directions): ``d^2 y_u(0) / dx_a dx_b =
+    -B_u^-1 b_xx``, the total second derivatives of every state and their twist / position
+    q-derivatives (:func:`second_order_twists`), row 0 the tip."""
+    Zab = -np.linalg.solve(Bu, np.ascontiguousarray(b2[:, 1 + m:]))
+    count = Yp2.shape[0] + 1
+    dT = np.empty((count, 6, m, nq))
+    dP = np.empty((count, 3, m, nq))
+    for j in range(count):
+        Y2j = Y2 if j == 0 else Yp2[j - 1]
+        total = Y2j[:, 1 + m:] + np.ascontiguousarray(states[j][:, 1 + m:]) @ Zab
+        dT[j], dP[j] = second_order_twists(Y2j[:, 0].copy(), np.ascontiguousarray(
+            Y2j[:, 1:1 + m]), total, index, nq)
     return dT, dP
 
 
@@ -216,9 +254,8 @@ def propagate(shape: Shape, integrate, *, hessians: bool = False,
     :func:`ctrqp.mechanics.core.evaluate`, ascending points): :func:`kinematics_at` uses the
     fixed-step core, a reference may use SciPy's adaptive integrators."""
     robot = shape.robot
-    n, nq = robot.n, robot.dof
-    nu = n + 2
-    nx = nq + 6 + nu
+    nq = robot.dof
+    nx = nq + 6 + robot.n + 2
     m = nq + 6
     pts = check_points(shape, points)
     order = np.argsort(pts, kind="stable")
@@ -226,19 +263,8 @@ def propagate(shape: Shape, integrate, *, hessians: bool = False,
 
     # pass 1: first order along every input (E, V and B)
     Y, b, Yp, evals = integrate(np.eye(nx), 0, pts[order])
-    Yp = Yp[back]
-    Bu = b[:, 1 + m:]
-    Z = -np.linalg.solve(Bu, b[:, 1:1 + m])  # d y_u(0) / d(q, w)
-
-    def total(Yj):
-        return Yj[:, 1:1 + m] + Yj[:, 1 + m:] @ Z
-
-    # the tip and the body points alike: row 0 the tip, then the points
-    states = np.concatenate([Y[None], Yp])
-    first = np.zeros((len(states), 6, m))
-    first_p = np.zeros((len(states), 3, m))
-    for j, Yj in enumerate(states):
-        first[j], first_p[j] = first_order_twists(Yj[:, 0], total(Yj))
+    Yp = np.ascontiguousarray(Yp[back])
+    Z, states, first, first_p = first_pass(Y, b, Yp, m)
     J, C, Jp, Cp = first[0, :, :nq], first[0, :, nq:], first_p[0, :, :nq], first_p[0, :, nq:]
     point_J, point_Jp = first[1:, :, :nq], first_p[1:, :, :nq]
     point_R = Yp[:, 0:9, 0].reshape(-1, 3, 3)
@@ -250,14 +276,9 @@ def propagate(shape: Shape, integrate, *, hessians: bool = False,
         S1 = np.vstack([np.eye(m), Z])
         Y2, b2, Yp2, evals2 = integrate(S1, nq, pts[order])
         evals += evals2
-        Zab = -np.linalg.solve(Bu, b2[:, 1 + m:])  # d^2 y_u(0) / dx_a dx_b
-        index = pair_index(nq, m)
-        second = np.zeros((len(states), 6, m, nq))
-        second_p = np.zeros((len(states), 3, m, nq))
-        for j, Y2j in enumerate(np.concatenate([Y2[None], Yp2[back]])):
-            second[j], second_p[j] = second_order_twists(
-                Y2j[:, 0], Y2j[:, 1:1 + m], Y2j[:, 1 + m:] + states[j, :, 1 + m:] @ Zab,
-                index, nq)
+        second, second_p = second_pass(Y2, b2, np.ascontiguousarray(Yp2[back]), states,
+                                       np.ascontiguousarray(b[:, 1 + m:]), pair_index(nq, m),
+                                       nq, m)
         dJ, dC, dJp, dCp = (second[0, :, :nq], second[0, :, nq:], second_p[0, :, :nq],
                             second_p[0, :, nq:])
         point_dJ, point_dJp = second[1:, :, :nq], second_p[1:, :, :nq]
