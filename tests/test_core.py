@@ -142,3 +142,22 @@ def test_cross_product_equals_products(rng):
         jets.jmul(T, 9, i, 3 + j, M, R)
         jets.jfma(T, 9, j, 3 + i, -1.0, M, R)
         np.testing.assert_allclose(T[6 + row], T[9], rtol=1e-13, atol=1e-12)
+
+
+def test_chord_with_broyden_updates_reaches_the_newton_solution():
+    """Value-only quasi-Newton iterations from a neighbour's boundary Jacobian converge to the
+    equilibrium Newton finds, on a loaded configuration one control step away."""
+    robot = ctrqp.paper_robot()
+    tp = robot.tube_table
+    q0 = robot.q_from([1.0, -0.5, 2.5], [0.0312, 0.0347, 0.0523])
+    w = np.array([0.05, -0.1, -0.2, 1e-3, 0.0, -1e-3])
+    yu0, res0, _, B, _, _, ok0 = core.newton(tp, q0, w, np.zeros(5), robot.max_step, 1e-10, 30,
+                                             20)
+    assert ok0 and res0 <= 1e-10
+    q1 = q0 + np.array([0.01, -5e-4, -0.0075, 7.5e-4, 0.005, 2.5e-4])
+    yu, res, its, _, evals, ok = core.chord(tp, q1, w, yu0, B, robot.max_step, 1e-10, 10)
+    assert ok and res <= 1e-10 and its >= 2
+    assert evals == (its + 1) * core.evaluate(tp, q1, w, yu, np.zeros((17, 0)), 0, np.zeros(0),
+                                              robot.max_step)[4]
+    ref = core.newton(tp, q1, w, yu0, robot.max_step, 1e-12, 30, 20)[0]
+    np.testing.assert_allclose(yu, ref, atol=1e-9)

@@ -596,32 +596,46 @@ def newton(tp, q, w, yu0, max_step, tol, max_iter, max_halvings):
     return yu, norm, it, Bu, path, total, norm <= tol
 
 
+CHORD_RATE = 0.5
+"""Least factor by which :func:`chord` must reduce the residual per iteration to go on."""
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def chord(tp, q, w, yu0, B, max_step, tol, max_iter):
-    """Chord iterations ``y_u <- y_u - B^-1 b(y_u)`` with a fixed matrix ``B`` (the boundary
-    Jacobian of a neighbouring solution) and value-only integrations, 4-5x cheaper than a
-    Newton iteration. Gives up (``converged = False``) as soon as the residual does not fall
-    10x per iteration. Returns ``(yu, residual, iterations, path, rhs_evaluations,
-    converged)``."""
+    """Quasi-Newton iterations ``y_u <- y_u - B^-1 b(y_u)`` with value-only integrations (a
+    fraction of a Newton iteration's cost), starting from ``B`` (the boundary Jacobian of a
+    neighbouring solution) and improving it by Broyden's update after every step,
+    ``B += (db - B dy) dy^T / dy^T dy``, which keeps the convergence fast where the chord
+    method (``B`` fixed) slows down. Gives up (``converged = False``) as soon as the residual
+    does not fall by :data:`CHORD_RATE` per iteration. Returns ``(yu, residual, iterations,
+    path, rhs_evaluations, converged)``."""
     n = tp.shape[0]
     S0 = np.zeros((3 * n + 8, 0))
     points = np.zeros(0)
     yu = yu0.copy()
+    Bk = B.copy()
+    r_prev = np.zeros(n + 2)
+    step = np.zeros(n + 2)
     total = 0
     prev = np.inf
     for it in range(max_iter + 1):
         _, b, _, path, evals = evaluate(tp, q, w, yu, S0, 0, points, max_step)
         total += evals
+        r = b[:, 0].copy()
         norm = 0.0
-        for k in range(b.shape[0]):
-            a = abs(b[k, 0])
+        for k in range(r.shape[0]):
+            a = abs(r[k])
             if not a <= 1e300:
                 return yu, np.inf, it, path, total, False
             norm = max(norm, a)
         if norm <= tol:
             return yu, norm, it, path, total, True
-        if not norm < 0.1 * prev or it == max_iter:
+        if not norm < CHORD_RATE * prev or it == max_iter:
             return yu, norm, it, path, total, False
+        if it > 0:  # Broyden's update with the last step
+            Bk += np.outer(r - r_prev - Bk @ step, step) / (step @ step)
         prev = norm
-        yu = yu - np.linalg.solve(B, b[:, 0])
+        step = -np.linalg.solve(Bk, r)
+        r_prev = r
+        yu = yu + step
     return yu, prev, max_iter, path, total, False
