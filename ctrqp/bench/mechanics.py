@@ -27,7 +27,7 @@ from ctrqp.derivatives import kinematics_at, propagate
 from ctrqp.errors import CtrqpError
 from ctrqp.mechanics import core
 from ctrqp.mechanics.adaptive import evaluate_adaptive
-from ctrqp.robot import DEFAULT_MAX_STEP, paper_robot
+from ctrqp.robot import paper_robot
 
 REFERENCE_RTOL = 1e-10
 """Relative tolerance of the SciPy DOP853 reference (absolute: ``1e-2`` of it)."""
@@ -72,6 +72,13 @@ def codes(baseline: str | None) -> list:
 def _module(pkg, name: str):
     """Submodule ``name`` of package ``pkg`` (this ctrqp or a baseline copy)."""
     return importlib.import_module(f"{pkg.__name__}.{name}")
+
+
+def robot_of(pkg):
+    """The paper robot of package ``pkg`` at the step bound its core recommends
+    (``core.STEP_BOUND``; a release without one: its default)."""
+    step = getattr(_module(pkg, "mechanics.core"), "STEP_BOUND", None)
+    return pkg.paper_robot() if step is None else pkg.paper_robot(max_step=step)
 
 
 def reference_solution(robot, q, w, yu, rtol: float = REFERENCE_RTOL):
@@ -124,7 +131,7 @@ def warm_up(baseline: str | None = None) -> None:
     """Compile / load every kernel the benchmarks time (a cold and a warm loaded solve, the
     Hessian set) in this process, for this ctrqp and the baseline."""
     for pkg in codes(baseline):
-        robot = pkg.paper_robot()
+        robot = robot_of(pkg)
         q = robot.q_from([0.3, 2.0, -1.0], [0.0251, 0.0203, 0.0752])
         w = [0.05, -0.1, -0.2, 0.0, 0.0, 0.0]
         shape = robot.solve(q, w)
@@ -152,6 +159,10 @@ def _emit(result: dict, lines: list[str], json_path: str | None, quiet: bool) ->
     return result
 
 
+def _grids(steps: dict) -> str:
+    return ", ".join(f"{name}: max_step {step * 1e3:g} mm" for name, step in steps.items())
+
+
 def _side_by_side(result: dict, keys: list[tuple[str, str]], names: list[str]) -> list[str]:
     """Median / p10 / p90 per code and, with a baseline, the ratio of the medians."""
     hdr = f"{'':28}" + "".join(f"{n + ' median':>18}{'p10':>9}{'p90':>9}" for n in names)
@@ -174,7 +185,7 @@ def _side_by_side(result: dict, keys: list[tuple[str, str]], names: list[str]) -
 def _fk_code(pkg, case):
     """Timings of one configuration with package ``pkg``: cold solve, warm solve, warm solve
     with J and C; RHS evaluations, iterations, the warm tip and its ``y_u(0)``."""
-    robot = pkg.paper_robot()
+    robot = robot_of(pkg)
     kin_at = _module(pkg, "derivatives").kinematics_at
     q, w = case.q, case.wrench
     previous = robot.solve(case.previous, w)
@@ -209,25 +220,29 @@ def fk(samples: int = 100, seed: int = 0, json_path: str | None = None, quiet: b
              else sets.honest_cases(robot, samples, seed))
     rows = _run(_fk_case, [(c, baseline) for c in cases], workers, quiet, "bench fk", baseline)
     names = [pkg.__name__ for pkg in codes(baseline)]
-    result = {"samples": samples, "seed": seed, "max_step": DEFAULT_MAX_STEP,
+    steps = {pkg.__name__: robot_of(pkg).max_step for pkg in codes(baseline)}
+    result = {"samples": samples, "seed": seed, "max_step": steps,
               "set": "legacy" if legacy else "honest", **sets.fractions(cases)}
     for j, name in enumerate(names):
         cols = [np.array(c, dtype=float) for c in zip(*[r[j] for r in rows], strict=True)]
         cols[:3] = [c * 1e3 for c in cols[:3]]
         result[name] = {key: _stats(c) for (key, _), c in zip(FK_KEYS, cols, strict=True)}
     lines = [f"ctrqp bench fk ({result['set']} set): {sets.describe(cases)} (seed {seed}), "
-             f"max_step {DEFAULT_MAX_STEP * 1e3:g} mm, single thread",
+             f"single thread, {_grids(steps)}",
              *_side_by_side(result, FK_KEYS, names)]
     return _emit(result, lines, json_path, quiet)
 
 
+TABLE3_STEPS = ("12mm", "9mm", "4.5mm")
+"""Step bounds of the fixed-step columns of Table 3."""
+
 HESSIAN_COLUMNS = (
-    ("DP 6mm", "dp", "fixed", 0.006),
-    ("DP 3mm", "dp", "fixed", 0.003),
-    ("DP 1.5mm", "dp", "fixed", 0.0015),
-    ("FD 6mm", "fd", "fixed", 0.006),
-    ("FD 3mm", "fd", "fixed", 0.003),
-    ("FD 1.5mm", "fd", "fixed", 0.0015),
+    ("DP 12mm", "dp", "fixed", 0.012),
+    ("DP 9mm", "dp", "fixed", 0.009),
+    ("DP 4.5mm", "dp", "fixed", 0.0045),
+    ("FD 12mm", "fd", "fixed", 0.012),
+    ("FD 9mm", "fd", "fixed", 0.009),
+    ("FD 4.5mm", "fd", "fixed", 0.0045),
     ("FD RK45", "fd", "RK45", 1e-6),
     ("FD RK23", "fd", "RK23", 1e-6),
     ("FD DOP853", "fd", "DOP853", 1e-6),
@@ -239,7 +254,7 @@ fixed-step scheme (derivative propagation, or the paper's finite differences on 
 def _hessian_set(pkg, case):
     """Time the Hessian set of one control step with package ``pkg``: FK warm-started from
     the previous step's shape, then J, C, dJ, dC. ``None`` if a solve fails."""
-    robot = pkg.paper_robot()
+    robot = robot_of(pkg)
     try:
         previous = robot.solve(case.previous, case.wrench)
         t = time.perf_counter()
@@ -267,8 +282,8 @@ def _hessian_case(args):
         return out
     ref = reference_kinematics(shapes[0])[1]
     for label, method, integrator, setting in columns:
-        col_robot = paper_robot(max_step=setting if integrator == "fixed"
-                                else DEFAULT_MAX_STEP)
+        col_robot = (paper_robot(max_step=setting) if integrator == "fixed"
+                     else robot_of(codes(None)[0]))
         col_shape = col_robot.solve(case.q, case.wrench, guess=shapes[0])
         if method == "dp":
             t, res = _timed(lambda s=col_shape: kinematics_at(s, hessians=True))
@@ -292,7 +307,7 @@ def _table3(result: dict, rows: list) -> list[str]:
             "method": method, "integrator": integrator, "setting": setting,
             "configurations": len(vals), "time_ms": _stats(t * 1e3),
             "rhs_evaluations": _stats(ev), "max_rel_error": float(err.max())}
-    for step in ("6mm", "3mm", "1.5mm"):
+    for step in TABLE3_STEPS:
         dp = result["columns"][f"DP {step}"]["time_ms"]["median"]
         fdm = result["columns"][f"FD {step}"]["time_ms"]["median"]
         result[f"ratio_dp_fd_{step}"] = dp / fdm
@@ -310,7 +325,7 @@ def _table3(result: dict, rows: list) -> list[str]:
             f"{'max rel. Hessian error':28}" + "".join(
                 f"{cols[c[0]]['max_rel_error']:>{width}.2e}" for c in HESSIAN_COLUMNS),
             "DP / FD time ratio (same step bound): " + ", ".join(
-                f"{s}: {result[f'ratio_dp_fd_{s}']:.3f}" for s in ("6mm", "3mm", "1.5mm"))]
+                f"{s}: {result[f'ratio_dp_fd_{s}']:.3f}" for s in TABLE3_STEPS)]
 
 
 HESSIAN_KEYS = [("hessian_set_ms", "Hessian set (ms)"), ("fk_warm_ms", "  of which warm FK (ms)"),
@@ -350,7 +365,8 @@ def hessian(samples: int = 1000, seed: int = 0, json_path: str | None = None,
             if r]
     wall = time.perf_counter() - t0
     names = [pkg.__name__ for pkg in codes(baseline)]
-    result = {"samples": samples, "solved": len(rows), "seed": seed,
+    steps = {pkg.__name__: robot_of(pkg).max_step for pkg in codes(baseline)}
+    result = {"samples": samples, "solved": len(rows), "seed": seed, "max_step": steps,
               "set": "legacy" if legacy else "honest", **sets.fractions(cases),
               "subset": min(subset, len(rows)), "workers": workers, "wall_s": wall,
               "columns": {}}
@@ -362,8 +378,8 @@ def hessian(samples: int = 1000, seed: int = 0, json_path: str | None = None,
     lines = [f"ctrqp bench hessian ({result['set']} set): {sets.describe(cases)} (seed {seed}),"
              f" {len(rows)} solved, {workers} worker(s), wall {wall:.1f} s"
              + (" (both codes)" if baseline else ""),
-             "Hessian set per control step (FK warm + J + C + dJ + dC, default grid, single "
-             "thread):", *_side_by_side(result, HESSIAN_KEYS, names)]
+             f"Hessian set per control step (FK warm + J + C + dJ + dC, single thread; "
+             f"{_grids(steps)}):", *_side_by_side(result, HESSIAN_KEYS, names)]
     if result["subset"]:
         lines += _table3(result, rows)
     return _emit(result, lines, json_path, quiet)
@@ -418,4 +434,4 @@ def accuracy(samples: int = 30, seed: int = 0, steps=ACCURACY_STEPS, json_path: 
 
 
 __all__ = ["accuracy", "codes", "errors", "fk", "hessian", "reference_kinematics",
-           "reference_solution"]
+           "reference_solution", "robot_of", "warm_up"]

@@ -25,6 +25,7 @@ import time
 import numpy as np
 
 from ctrqp.bench import sets
+from ctrqp.bench.mechanics import codes, robot_of, warm_up
 
 __all__ = ["bench_step"]
 
@@ -43,7 +44,7 @@ def _setup(pkg, backends, suffix: str):
     for the benchmark; solver names get ``suffix``."""
     tasks = importlib.import_module(f"{pkg.__name__}.tasks")
     solvers_mod = importlib.import_module(f"{pkg.__name__}.solvers")
-    robot = pkg.paper_robot()
+    robot = robot_of(pkg)
     tip = tasks.TipPosition(None)
     stack = [tip, tasks.JointLimits(robot),
              tasks.Manipulability("vmi", gain=2.0, adaptive=True, weighted=True)]
@@ -112,8 +113,6 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
     "p90_ms", "n"}, "failures"}}, "skipped"}``.
     """
     import qpsolvers
-
-    from ctrqp.bench.mechanics import codes, warm_up
 
     if not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ValueError(f"samples must be a positive integer, got {samples!r}")
