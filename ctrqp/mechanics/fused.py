@@ -49,13 +49,15 @@ def _inverse_stiffness(tp, present, g):
 @njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
 def rhs(T, y, d, g, tp, present, curved, M, R, wk, sp):
     """``T[d:d+NS] = L f(T[y:y+NS])`` on segment ``g`` in jets along ``M`` directions with
-    the pairs of the first ``R`` (``M = 0``: values only); specialised for the Hessian pass
-    of a three-tube robot."""
+    the pairs of the first ``R`` (``M = 0``: values only); specialised for the passes of a
+    three-tube robot's kinematics (first order along every input, second order)."""
     rhs_values(T, y, d, g, tp, present, curved, wk)
     if M == 0:
         return
     if tp.shape[0] == 3 and R == 6 and M == 12:
         rhs_tangent(T, y, d, g, tp, present, curved, 12, 6, wk, sp)
+    elif tp.shape[0] == 3 and R == 0 and M == 17:
+        rhs_tangent(T, y, d, g, tp, present, curved, 17, 0, wk, sp)
     else:
         rhs_tangent(T, y, d, g, tp, present, curved, M, R, wk, sp)
 
