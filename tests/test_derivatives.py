@@ -173,7 +173,7 @@ def test_against_scipy_tight_reference():
     assert rel(kin.dC, dC) < 1e-5
     tip, ref = reference_kinematics(kin.shape)
     errors = []
-    for step in (0.006, 0.003):
+    for step in (0.012, 0.006):
         k = ctrqp.paper_robot(max_step=step).kinematics(q, wrench, hessians=True,
                                                         guess=kin.shape)
         errors.append([np.linalg.norm(k.shape.tip_position - tip), rel(k.J, ref.J),

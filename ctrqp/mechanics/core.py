@@ -57,10 +57,11 @@ INTEGRATOR = "RK6"
 """Name of the fixed-step scheme (benchmark tables)."""
 
 STEP_BOUND = 0.009
-"""Step bound (m) for :data:`TABLEAU` from the accuracy study (README): against SciPy DOP853
-on the honest benchmark set, tip 5e-9 m, J 2e-7, C 1.2e-7, dJ 5.5e-7, dC 5e-7 (relative) with
-0.46x the right-hand-side evaluations of the first release's RK4 at 3 mm (tip 2.4e-8 m,
-J 9e-7, C 1.1e-6, dJ 1.2e-5, dC 9.1e-6). The robots' default ``max_step`` should be this."""
+"""Step bound (m) for :data:`TABLEAU` from the accuracy study (README; with
+:data:`CURVATURE_SCALE`): against SciPy DOP853, worst over 100 honest benchmark configurations
+tip 1.1e-8 m, J 7.7e-7, C 4.3e-7, dJ 5.3e-6, dC 1.5e-6 (relative), where the first release's
+RK4 at 3 mm gave 5.0e-8 m, 9.6e-6, 5.1e-6, 1.4e-4, 1.2e-5. The robots' default ``max_step``
+should be this."""
 
 
 
@@ -305,6 +306,26 @@ def segment_steps(length, max_step):
     return max(2, int(np.ceil(length / max_step - STEP_OFFSET)))
 
 
+CURVATURE_SCALE = 10.0
+"""Pre-curvature (1/m) up to which a segment's step bound is ``max_step``; where a tube of
+larger pre-curvature ``kappa`` is curved, the bound shrinks to ``max_step CURVATURE_SCALE /
+kappa``. In the accuracy study the short, strongly curved segments (the paper robot's tube 1,
+20 1/m, at the tip) gave the largest errors: halving their steps cut the worst errors over
+100 honest configurations from J 1.8e-6, dJ 5.4e-5 to J 7.7e-7, dJ 5.3e-6 for 15 % more
+right-hand-side evaluations."""
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def steps_of(tp, nominal, curved, g, max_step):
+    """Steps on segment ``g``: :func:`segment_steps` with the bound ``max_step``, scaled down
+    where a strongly pre-curved tube is curved (:data:`CURVATURE_SCALE`)."""
+    bound = max_step
+    for i in range(tp.shape[0]):
+        if curved[g, i] and tp[i, 2] > CURVATURE_SCALE:
+            bound = min(bound, max_step * CURVATURE_SCALE / tp[i, 2])
+    return segment_steps(nominal[g], bound)
+
+
 @njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
 def evaluate_rhs(T, y, d, g, tp, present, curved, M, R, wk, sp):
     """The right-hand side in jets: the hand-fused kernels (:func:`ctrqp.mechanics.fused.rhs`,
@@ -413,7 +434,7 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
     nxt = 0  # next body point
     nseg = s_dep.shape[0]
     for g in range(nseg):
-        nsteps = segment_steps(nominal[g], max_step)
+        nsteps = steps_of(tp, nominal, curved, g, max_step)
         h = 1.0 / nsteps
         for step in range(nsteps):
             s_next = s_now + nominal[g] * h
@@ -500,11 +521,11 @@ def input_jets(q, w, yu, S1, R):
 @njit(cache=True, fastmath=FASTMATH)
 def path_rows(tp, q, max_step):
     """Rows needed by ``integrate``'s ``path`` output."""
-    nominal = layout(tp, q)[4]
+    _, _, _, curved, nominal = layout(tp, q)
     rows = 1
     for g in range(nominal.shape[0]):
         if nominal[g] > 0.0:
-            rows += segment_steps(nominal[g], max_step)
+            rows += steps_of(tp, nominal, curved, g, max_step)
     return rows
 
 
