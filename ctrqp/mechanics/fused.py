@@ -11,8 +11,10 @@ relatives). The length and force jets carry no second order and few first-order 
 (:func:`~ctrqp.mechanics.jets.jquad_sparse`).
 
 Both compute exactly what the generic jet right-hand side :func:`ctrqp.mechanics.core.rhs`
-does (tests), several times faster: one pass per row group instead of a loop per product,
-and no work on the pairs of directions a product cannot reach.
+does (tests), with one pass per row group instead of a loop per product and no work on the
+pairs of directions a product cannot reach: measured per evaluation (three tubes, all
+curved) 2.3 against 3.9 us for second order (12 directions, 57 pairs), 0.36 against 1.3 us for
+first order along 17 directions.
 
 Scratch rows from ``wk``: ``u_x, u_y, m_z, L u_x, L u_y, L u_z, (R^T F)_x, (R^T F)_y``, then
 per tube ``i`` the row ``u_iy`` and the values ``sin theta_i``, ``cos theta_i`` (``8 + 3n``).
