@@ -28,8 +28,10 @@ __all__ = ["DEFAULT_MAX_STEP", "ENDS_TOLERANCE", "JOINT_MARGIN", "JointSpace", "
            "RobotDescription", "Tube", "joint_name", "joint_names"]
 
 
-DEFAULT_MAX_STEP = 0.003
-"""Default RK4 step bound (m); see the accuracy study in the README."""
+DEFAULT_MAX_STEP = 0.009
+"""Default step bound (m) of the sixth-order fixed-step integrator (``STEP_BOUND`` of
+:mod:`ctrqp.mechanics.core`, shrunk on strongly pre-curved segments); see the accuracy
+study in the README."""
 
 ENDS_TOLERANCE = 1e-12
 """Round-off (m) allowed where lengths are compared: an inner tube may end this much before
@@ -121,12 +123,12 @@ class Tube:
 class RobotDescription:
     """A concentric tube robot's description: tubes innermost first, the integration grid.
 
-    ``max_step`` (m) sets the fixed RK4 grid of the numerical core: each segment between
-    breakpoints gets ``max(2, ceil(length / max_step))`` steps (see
-    :func:`ctrqp.mechanics.core.segment_steps`); the default is chosen from the accuracy study
-    in the README. ``ordered_bases`` makes the base order ``beta_i <= beta_{i+1}`` part of the
-    joint space (the paper's "extending the inner tube too much", Section IV-A; the tube
-    carriages of a real robot cannot pass each other).
+    ``max_step`` (m) sets the fixed grid of the numerical core's sixth-order Runge-Kutta
+    integrator: each segment between breakpoints gets about ``length / max_step`` steps, more
+    where a strongly pre-curved tube is curved (see :mod:`ctrqp.mechanics.core`); the default
+    is chosen from the accuracy study in the README. ``ordered_bases`` makes the base order
+    ``beta_i <= beta_{i+1}`` part of the joint space (the paper's "extending the inner tube
+    too much", Section IV-A; the tube carriages of a real robot cannot pass each other).
     """
 
     tubes: tuple[Tube, ...]

@@ -40,7 +40,7 @@ LAYERS = [
 ]
 LEVEL = {name: k for k, group in enumerate(LAYERS) for name in group}
 
-KERNELS = {"mechanics/core.py", "mechanics/jets.py"}
+KERNELS = {"mechanics/core.py", "mechanics/jets.py", "mechanics/fused.py"}
 """The numba kernels, exempt from the size limits."""
 
 MAX_MODULE_LINES = 400

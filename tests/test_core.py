@@ -83,22 +83,27 @@ def test_sparse_product_equals_dense(rng, dirs):
     np.testing.assert_allclose(T[4], T[3], rtol=1e-14, atol=1e-14)
 
 
-def test_fused_first_order_rhs_equals_generic_jets(rng):
+@pytest.mark.parametrize(("m", "r"), [(0, 0), (5, 0), (17, 0), (12, 6), (7, 3), (9, 9)])
+def test_fused_rhs_equals_generic_jets(rng, m, r):
+    """The hand-fused kernels (values, first order, second order) against the generic jet
+    right-hand side, on random jets and every present / curved pattern kind. The length and
+    force jets carry first order only, as in the core."""
     robot = ctrqp.paper_robot()
     tp = robot.tube_table
+    n = robot.n
     present = np.array([[1, 1, 1], [1, 1, 0], [1, 0, 0], [1, 1, 1]], np.bool_)
     curved = np.array([[1, 1, 1], [0, 1, 0], [1, 0, 0], [0, 0, 0]], np.bool_)
-    for m in (5, 17):
-        T = rng.normal(size=(core.work_rows(3), 1 + m))
-        y, d, wk = 18, 60, 150
-        sp = np.zeros((4, m + 1), np.int64)
-        for g in range(present.shape[0]):
-            T1, T2 = T.copy(), T.copy()
-            core.rhs(T1, y, d, g, tp, present, curved, m, 0, wk, sp)
-            core.rhs_first_order(T2, y, d, g, tp, present, curved, m, wk)
-            rows = slice(d, d + core.state_size(3))
-            np.testing.assert_allclose(T2[rows], T1[rows], rtol=1e-13,
-                                       atol=1e-13 * np.abs(T1[rows]).max())
+    T = rng.normal(size=(core.work_rows(n), 1 + m + jets.pair_count(m, r)))
+    T[:3 * n + 9, 1 + m:] = 0.0  # inputs and length: no second order
+    y, d, wk = 18, 60, 150
+    sp = np.zeros((4, m + 1), np.int64)
+    rows = slice(d, d + core.state_size(n))
+    for g in range(present.shape[0]):
+        T1, T2 = T.copy(), T.copy()
+        core.rhs(T1, y, d, g, tp, present, curved, m, r, wk, sp)
+        core.evaluate_rhs(T2, y, d, g, tp, present, curved, m, r, wk, sp)
+        np.testing.assert_allclose(T2[rows], T1[rows], rtol=1e-13,
+                                   atol=1e-13 * np.abs(T1[rows]).max())
 
 
 def test_layout_segments_and_ties():
@@ -137,3 +142,22 @@ def test_cross_product_equals_products(rng):
         jets.jmul(T, 9, i, 3 + j, M, R)
         jets.jfma(T, 9, j, 3 + i, -1.0, M, R)
         np.testing.assert_allclose(T[6 + row], T[9], rtol=1e-13, atol=1e-12)
+
+
+def test_chord_with_broyden_updates_reaches_the_newton_solution():
+    """Value-only quasi-Newton iterations from a neighbour's boundary Jacobian converge to the
+    equilibrium Newton finds, on a loaded configuration one control step away."""
+    robot = ctrqp.paper_robot()
+    tp = robot.tube_table
+    q0 = robot.q_from([1.0, -0.5, 2.5], [0.0312, 0.0347, 0.0523])
+    w = np.array([0.05, -0.1, -0.2, 1e-3, 0.0, -1e-3])
+    yu0, res0, _, B, _, _, ok0 = core.newton(tp, q0, w, np.zeros(5), robot.max_step, 1e-10, 30,
+                                             20)
+    assert ok0 and res0 <= 1e-10
+    q1 = q0 + np.array([0.01, -5e-4, -0.0075, 7.5e-4, 0.005, 2.5e-4])
+    yu, res, its, _, evals, ok = core.chord(tp, q1, w, yu0, B, robot.max_step, 1e-10, 10)
+    assert ok and res <= 1e-10 and its >= 2
+    assert evals == (its + 1) * core.evaluate(tp, q1, w, yu, np.zeros((17, 0)), 0, np.zeros(0),
+                                              robot.max_step)[4]
+    ref = core.newton(tp, q1, w, yu0, robot.max_step, 1e-12, 30, 20)[0]
+    np.testing.assert_allclose(yu, ref, atol=1e-9)

@@ -577,7 +577,7 @@ def test_bench_step_smoke():
     from ctrqp.bench import bench_step
 
     report = bench_step(samples=2, seed=1, backends=BACKENDS[:1])
-    assert set(report["solvers"]) == {"tsgp", f"qp:{BACKENDS[0]}"}
+    assert set(report["solvers"]) == {"tsgp", "tsgp (limits=False)", f"qp:{BACKENDS[0]}"}
     for rec in report["solvers"].values():
         for key in ("step", "kinematics", "solve", "backend"):
             assert rec[key]["n"] == 2 and rec[key]["median_ms"] > 0.0

@@ -322,7 +322,7 @@ def test_warm_start_past_a_fold_falls_back_to_the_cold_solve():
     assert abs(beyond.theta[-1, 0] - near.theta[-1, 0]) > 1.0  # it snapped
 
 
-@pytest.mark.parametrize("wrench", [[0.0, 0.0, -1e3, 0.0, 0.0, 0.0],
+@pytest.mark.parametrize("wrench", [[0.0, 0.0, -1e4, 0.0, 0.0, 0.0],  # 10 kN: no equilibrium
                                     [0.0, 0.0, 0.0, 0.0, 0.0, 1e2]])
 def test_convergence_error_reports_the_best_finite_residual_and_the_starts(wrench):
     robot = paper_robot()
@@ -334,7 +334,10 @@ def test_convergence_error_reports_the_best_finite_residual_and_the_starts(wrenc
     assert f"{err.starts} starts" in str(err)
     assert 0.0 <= err.load < 1.0  # how far the load continuation got
     assert f"reached {err.load:.3g} of the wrench" in str(err)
-    assert 1e-10 < err.residual < math.inf
+    if math.isfinite(err.residual):
+        assert 1e-10 < err.residual and f"residual {err.residual:.3g} 1/m" in str(err)
+    else:  # a force of kilonewtons: every integration under the full load diverges
+        assert "no finite boundary residual under the full wrench" in str(err)
 
 
 # ----------------------------------------------------------------- the gradient

@@ -14,7 +14,9 @@ from scipy.spatial.transform import Rotation
 
 import ctrqp
 from ctrqp import manipulability as mi
+from ctrqp.derivatives import kinematics_at
 from ctrqp.errors import ConfigurationError, TaskDefinitionError
+from ctrqp.scene.queries import densified
 from ctrqp.tasks import (
     AdaptiveGain,
     BodyVelocity,
@@ -294,16 +296,29 @@ def test_obstacle_closest_point_matches_brute_force(kins):
         cloud = shape.positions[len(shape.s) // 2] + rng.normal(scale=0.01, size=(200, 3))
         task = ObstacleAvoidance(cloud, threshold=0.05, speed=0.001, count=3)
         c = task.closest(shape)
-        d = np.linalg.norm(shape.positions[1:, None, :] - cloud[None], axis=2)
+        s, P, _ = densified(shape)
+        d = np.linalg.norm(P[1:, None, :] - cloud[None], axis=2)
         i, j = np.unravel_index(np.argmin(d), d.shape)
         assert c.distance == pytest.approx(d[i, j])
-        assert c.s == pytest.approx(shape.s[i + 1])
+        assert c.s == pytest.approx(s[i + 1])
         np.testing.assert_allclose(c.obstacle_point, cloud[j])
-        np.testing.assert_allclose(c.k, (shape.positions[i + 1] - cloud[j]) / d[i, j])
+        np.testing.assert_allclose(c.k, (P[i + 1] - cloud[j]) / d[i, j])
         assert abs(c.rho @ c.k) < 1e-12 and abs(c.rho @ c.tangent) < 1e-12
         assert np.linalg.norm(c.rho) == pytest.approx(1.0)
         contacts = task.contacts(shape)
         assert [x.distance for x in contacts] == sorted(x.distance for x in contacts)
+
+
+def test_the_densified_backbone_is_the_solved_one_between_samples(kins):
+    """Hermite in-betweens with the exact tangents agree with body points integrated at the
+    same arc lengths (to the interpolation's h^4 error), tangents to 1e-4 rad."""
+    for kin in kins:
+        shape = kin.shape
+        s, P, T = densified(shape)
+        inner = np.flatnonzero(~np.isin(s, shape.s))[::5]
+        exact = kinematics_at(shape, points=s[inner])
+        np.testing.assert_allclose(P[inner], exact.point_positions, atol=1e-7)
+        np.testing.assert_allclose(T[inner], exact.point_rotations[:, :, 2], atol=1e-4)
 
 
 def test_obstacle_rows_and_inequality(robot, kin):

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from ctrqp.bench.mechanics import emit, run_cases, sample_configurations, stats, timed
+from ctrqp.bench import sets
+from ctrqp.bench.common import emit, run_cases, stats, timed
 from ctrqp.derivatives import kinematics_at
 from ctrqp.errors import ConvergenceError, UnstableEquilibriumWarning
 from ctrqp.mechanics import core
@@ -40,9 +41,11 @@ def bench_stability(samples: int = 100, seed: int = 0, json_path: str | None = N
                     quiet: bool = False, workers: int = 1) -> dict:
     """The stability measure (the conjugate-point count with its determinant), the measure
     with its q-gradient, the first-order set (J, C) and the Hessian set (J, C, dJ, dC) at the
-    same solved shapes (the fixed random set of ``ctrqp bench fk``: half loaded), each best of
-    3; medians and the medians of the per-configuration ratios to the Hessian set."""
-    cases = sample_configurations(samples, seed, loaded=True)
+    same solved shapes (the honest set of :mod:`ctrqp.bench.sets`: curved sections
+    overlapping in at least 3/4, half loaded), each best of 3; medians and the medians of the
+    per-configuration ratios to the Hessian set."""
+    robot = paper_robot()
+    cases = [(c.q, c.wrench) for c in sets.honest_cases(robot, samples, seed)]
     rows = np.array(run_cases(_cost_case, cases, workers, quiet, "bench stability"), dtype=float)
     measure, gradient, first, hessian = (rows[:, k] for k in range(4))
     result: dict[str, Any] = {

@@ -22,8 +22,9 @@ __all__ = [
 
 
 def _given(args, *names: str) -> dict:
-    """The flags among ``names`` that were given, as keyword arguments."""
-    return {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
+    """The flags among ``names`` that were given (switches: only when set), as keyword
+    arguments."""
+    return {n: getattr(args, n) for n in names if getattr(args, n, None) not in (None, False)}
 
 
 def _start(args) -> None:
@@ -50,14 +51,21 @@ def bench_fk(args) -> int:
     """``ctrqp bench fk``: :func:`ctrqp.bench.fk`."""
     from ctrqp import bench
 
-    return _mechanics(args, bench.fk, "workers")
+    return _mechanics(args, bench.fk, "workers", "legacy", "baseline")
 
 
 def bench_hessian(args) -> int:
     """``ctrqp bench hessian``: :func:`ctrqp.bench.hessian`."""
     from ctrqp import bench
 
-    return _mechanics(args, bench.hessian, "workers", "subset")
+    return _mechanics(args, bench.hessian, "workers", "subset", "legacy", "baseline")
+
+
+def bench_accuracy(args) -> int:
+    """``ctrqp bench accuracy``: :func:`ctrqp.bench.accuracy.accuracy`."""
+    from ctrqp.bench import accuracy
+
+    return _mechanics(args, accuracy.accuracy, "workers", "baseline")
 
 
 def bench_stability(args) -> int:
@@ -80,7 +88,7 @@ def bench_step(args) -> int:
     from ctrqp.bench.step import step_table
 
     _start(args)
-    kwargs = _given(args, "samples", "seed")
+    kwargs = _given(args, "samples", "seed", "legacy", "baseline")
     bar = None
     if progress(args):
         from tqdm.auto import tqdm

@@ -136,16 +136,27 @@ def _bench(sub) -> None:
     kinds = bench.add_subparsers(dest="what", required=True, metavar="BENCHMARK",
                                  parser_class=_Parser)
     alone = "1: timings without contention"
-    _benchmark(kinds, "fk", "shape solves: cold, warm-started, with J and C",
-               benchmarks.bench_fk, samples=100, workers=alone)
+    fk = _benchmark(kinds, "fk", "shape solves: cold, warm-started, with J and C",
+                    benchmarks.bench_fk, samples=100, workers=alone)
     hs = _benchmark(kinds, "hessian", "the paper's Table 3: J, C, dJ, dC by derivative "
                     "propagation vs finite differences", benchmarks.bench_hessian,
                     samples=1000, workers="2")
     hs.add_argument("--subset", type=NON_NEGATIVE, default=None, metavar="K",
                     help="configurations that also run every Table 3 column and the error "
                          "against the reference (default 50; 0: none)")
-    _benchmark(kinds, "step", "one control step per solver (TSGP, each QP backend)",
-               benchmarks.bench_step, samples=100)
+    st = _benchmark(kinds, "step", "one control step per solver (TSGP, each QP backend)",
+                    benchmarks.bench_step, samples=100)
+    ac = _benchmark(kinds, "accuracy", "errors of tip, J, C, dJ, dC against SciPy DOP853 "
+                    "per step bound (the README's table)", benchmarks.bench_accuracy,
+                    samples=30, what="honest configurations", workers="2")
+    for sp in (fk, hs, st):
+        sp.add_argument("--legacy", action="store_true",
+                        help="the first release's configuration sets instead of the honest "
+                             "ones (torsion in >= 3/4, loaded halves, realistic warm starts)")
+    for sp in (fk, hs, st, ac):
+        sp.add_argument("--baseline", metavar="MODULE", default=None,
+                        help="an importable copy of an earlier ctrqp (e.g. ctrqp_base), timed "
+                             "side by side on the same configurations")
     sc = _benchmark(kinds, "scenarios", "randomised cases of the shipped task files: "
                     "fractions that reach their goals", benchmarks.bench_scenarios,
                     samples=40, what="cases per scenario", workers="2")

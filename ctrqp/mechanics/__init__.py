@@ -1,7 +1,8 @@
 """Cosserat-rod mechanics of concentric tube robots (paper Section II-A).
 
-:mod:`~ctrqp.mechanics.core` is the numba core (segments, right-hand side, RK4, boundary
-residual), :mod:`~ctrqp.mechanics.jets` its second-order Taylor arithmetic,
+:mod:`~ctrqp.mechanics.core` is the numba core (segments, right-hand side, sixth-order
+Runge-Kutta, boundary residual), :mod:`~ctrqp.mechanics.jets` its second-order Taylor
+arithmetic (:mod:`~ctrqp.mechanics.fused` the hand-fused right-hand sides),
 :mod:`~ctrqp.mechanics.shooting` the robust shooting solver (its stages in
 :mod:`~ctrqp.mechanics.stages` and :mod:`~ctrqp.mechanics.folds`),
 :mod:`~ctrqp.mechanics.shape` the solved :class:`Shape` and

@@ -141,10 +141,12 @@ def _prefer_stable(robot, q, w, shape: Shape, search) -> Shape:
 def _failure(q, w, search) -> ConvergenceError:
     load = ("" if math.isnan(search.load) or search.load >= 1.0 else
             f"; the load continuation reached {search.load:.3g} of the wrench")
+    best = (f"best finite scaled boundary residual {search.best:.3g} 1/m (tolerance "
+            f"{TOLERANCE:g})" if math.isfinite(search.best) else
+            "no finite boundary residual under the full wrench (every integration diverged)")
     return ConvergenceError(
         f"no equilibrium found for q = {np.array2string(q, precision=6)}, wrench = "
-        f"{np.array2string(w, precision=6)}: best finite scaled boundary residual "
-        f"{search.best:.3g} 1/m (tolerance {TOLERANCE:g}) after {search.starts} starts of "
+        f"{np.array2string(w, precision=6)}: {best} after {search.starts} starts of "
         f"Newton, load continuation, restarts, SciPy root, snap-through and quasi-random "
         f"multi-start{load}",
         residual=search.best, starts=search.starts, load=search.load, q=q, wrench=w)

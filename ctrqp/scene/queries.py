@@ -1,12 +1,17 @@
 """Distance queries between backbones and obstacles.
 
-* :class:`CloudQuery` -- the paper's point of interest (Section V-C): the backbone samples
+* :class:`CloudQuery` -- the paper's point of interest (Section V-C): the backbone points
   matched to their nearest points of an obstacle cloud with a k-d tree; local minima of that
   distance along the backbone are the :class:`Contact` s. The paper's obstacle rows and the
   recorded oriented VMI use this one implementation.
 * :func:`clearance` -- the signed backbone-obstacle distance, and :func:`barrier_points` --
-  its local minima along the backbone, on the backbone samples with three linear in-betweens
-  per interval: where the obstacle barrier puts its rows.
+  its local minima along the backbone: where the obstacle barrier puts its rows.
+
+All three query the backbone densified between the integrator's samples
+(:func:`densified`): cubic Hermite interpolation of the positions with the exact tangents
+``R e3`` at the samples, ``DENSIFY - 1`` points per interval. Its error is of order
+``h^4 kappa^3 / 384`` (below 1e-7 m at 9 mm steps and 20 1/m), so the queries do not depend
+on how coarse the integrator's steps are.
 """
 
 from __future__ import annotations
@@ -21,7 +26,8 @@ from scipy.spatial import cKDTree
 from ctrqp.errors import SceneError
 from ctrqp.scene.solids import Obstacle
 
-__all__ = ["CloudQuery", "Contact", "barrier_points", "clearance", "merged_cloud"]
+__all__ = ["DENSIFY", "CloudQuery", "Contact", "barrier_points", "clearance", "densified",
+           "merged_cloud"]
 
 
 def merged_cloud(obstacles: Sequence[Obstacle]) -> np.ndarray | None:
@@ -35,15 +41,15 @@ def merged_cloud(obstacles: Sequence[Obstacle]) -> np.ndarray | None:
 class Contact:
     """A closest point pair between the backbone and an obstacle cloud.
 
-    ``s`` and ``index`` locate the backbone sample (``shape.s[index] == s``), ``position`` is
-    that point, ``obstacle_point`` its nearest obstacle point, ``distance`` their distance
-    (m). ``k`` is the unit vector from the obstacle point to the robot point, ``tangent`` the
-    backbone tangent ``R e3`` there and ``rho = (R e3) x k`` normalised (the zero vector when
-    the tangent is parallel to ``k``). ``active`` means ``distance < threshold``.
+    ``s`` is the arc length of the backbone point (between the integrator's samples in
+    general, see :func:`densified`), ``position`` that point, ``obstacle_point`` its nearest
+    obstacle point, ``distance`` their distance (m). ``k`` is the unit vector from the
+    obstacle point to the robot point, ``tangent`` the backbone tangent ``R e3`` there and
+    ``rho = (R e3) x k`` normalised (the zero vector when the tangent is parallel to ``k``).
+    ``active`` means ``distance < threshold``.
     """
 
     s: float
-    index: int
     position: np.ndarray
     obstacle_point: np.ndarray
     distance: float
@@ -71,65 +77,77 @@ class CloudQuery:
         self.tree = cKDTree(P)
 
     def contacts(self, shape, count: int = 1, threshold: float = math.inf) -> list[Contact]:
-        """Local minima of the backbone-cloud distance along ``shape``'s backbone samples
+        """Local minima of the backbone-cloud distance along ``shape``'s densified backbone
         (the fixed base point ``s = 0`` excluded), closest first, at most ``count``; the first
         is the global closest pair. ``threshold`` sets :attr:`Contact.active`."""
-        pos = np.asarray(shape.positions)
-        s = np.asarray(shape.s)
+        s, pos, tangents = densified(shape)
         cand = np.flatnonzero(s > 0.0)
         d, idx = self.tree.query(pos[cand])
         d = np.atleast_1d(d)
         idx = np.atleast_1d(idx)
-        left = np.r_[np.inf, d[:-1]]
-        right = np.r_[d[1:], np.inf]
-        local = np.flatnonzero((d <= left) & (d <= right))
-        # plateaus: keep one sample per run of equal distances
-        minima = [int(j) for j in local if j == 0 or d[j - 1] != d[j]] or [int(np.argmin(d))]
-        order = sorted(minima, key=lambda j: d[j])[:count]
-        return [self._contact(shape, int(cand[j]), int(idx[j]), float(d[j]), threshold)
-                for j in order]
+        order = _local_minima(d)[:count]
+        return [self._contact(s[cand[j]], pos[cand[j]], tangents[cand[j]], int(idx[j]),
+                              float(d[j]), threshold) for j in order]
 
-    def _contact(self, shape, i: int, o_index: int, dist: float, threshold: float) -> Contact:
-        pos = np.asarray(shape.positions)
+    def _contact(self, s: float, p: np.ndarray, t: np.ndarray, o_index: int, dist: float,
+                 threshold: float) -> Contact:
         o = self.cloud[o_index]
         if dist > 1e-12:
-            k = (pos[i] - o) / dist
+            k = (p - o) / dist
         else:  # touching: point away from the cloud's centroid
-            away = pos[i] - self.cloud.mean(axis=0)
+            away = p - self.cloud.mean(axis=0)
             k = away / max(np.linalg.norm(away), 1e-300)
-        t = np.asarray(shape.rotations[i])[:, 2].copy()
         rho = np.cross(t, k)
         nr = float(np.linalg.norm(rho))
         rho = rho / nr if nr > 1e-9 else np.zeros(3)
-        return Contact(s=float(shape.s[i]), index=i, position=pos[i].copy(),
-                       obstacle_point=o.copy(), distance=dist, k=k, tangent=t, rho=rho,
-                       active=dist < threshold)
+        return Contact(s=float(s), position=p.copy(), obstacle_point=o.copy(), distance=dist,
+                       k=k, tangent=t.copy(), rho=rho, active=dist < threshold)
 
 
 DENSIFY = 4
-"""Sub-intervals per backbone interval for the distance queries (three in-betweens)."""
+"""Sub-intervals per integrator interval of the backbone for the distance queries."""
 
 
-def _densify(s: np.ndarray, P: np.ndarray, factor: int = DENSIFY
-             ) -> tuple[np.ndarray, np.ndarray]:
-    """Backbone samples with ``factor - 1`` linear in-betweens per interval."""
+def densified(shape, factor: int = DENSIFY) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(s, positions, unit tangents)`` of the backbone with ``factor - 1`` points between
+    samples: cubic Hermite interpolation of ``p(s)`` with the tangents ``R e3`` (exact at the
+    samples, where ``dp/ds = R e3``), its derivative normalised for the tangents."""
+    s = np.asarray(shape.s, dtype=np.float64)
+    P = np.asarray(shape.positions, dtype=np.float64)
+    T = np.asarray(shape.rotations, dtype=np.float64)[:, :, 2]
     if len(s) < 2 or factor <= 1:
-        return s, P
-    t = np.linspace(0.0, 1.0, factor, endpoint=False)
-    ss = (s[:-1, None] + t[None] * np.diff(s)[:, None]).ravel()
-    PP = (P[:-1, None] + t[None, :, None] * np.diff(P, axis=0)[:, None]).reshape(-1, 3)
-    return np.append(ss, s[-1]), np.vstack([PP, P[-1:]])
+        return s, P, T
+    h = np.diff(s)[:, None, None]
+    t = np.linspace(0.0, 1.0, factor, endpoint=False)[None, :, None]
+    p0, p1, t0, t1 = P[:-1, None], P[1:, None], T[:-1, None], T[1:, None]
+    pos = ((2 * t**3 - 3 * t**2 + 1) * p0 + (t**3 - 2 * t**2 + t) * h * t0
+           + (-2 * t**3 + 3 * t**2) * p1 + (t**3 - t**2) * h * t1)
+    dpos = ((6 * t**2 - 6 * t) * p0 / h + (3 * t**2 - 4 * t + 1) * t0
+            + (-6 * t**2 + 6 * t) * p1 / h + (3 * t**2 - 2 * t) * t1)
+    tangent = dpos / np.linalg.norm(dpos, axis=2, keepdims=True)
+    ss = (s[:-1, None] + t[0, :, 0][None] * h[:, :, 0]).ravel()
+    return (np.append(ss, s[-1]), np.vstack([pos.reshape(-1, 3), P[-1:]]),
+            np.vstack([tangent.reshape(-1, 3), T[-1:]]))
+
+
+def _local_minima(d: np.ndarray) -> list[int]:
+    """Indices of the local minima of ``d`` (one per plateau), smallest first; the global
+    minimum when there is none."""
+    left = np.r_[np.inf, d[:-1]]
+    right = np.r_[d[1:], np.inf]
+    local = [int(j) for j in np.flatnonzero((d <= left) & (d <= right))
+             if j == 0 or d[j - 1] != d[j]] or [int(np.argmin(d))]
+    return sorted(local, key=lambda j: d[j])
 
 
 def clearance(shape, obstacles: Sequence[Obstacle]) -> tuple[float, float, np.ndarray]:
-    """Minimum (signed for solids) distance from the backbone to the obstacles.
+    """Minimum (signed for solids) distance from the densified backbone to the obstacles.
 
-    Measured on the backbone samples with three linear in-betweens per interval. Returns
-    ``(distance, arc_length, point)``; ``(nan, nan, nan * 3)`` without obstacles.
+    Returns ``(distance, arc_length, point)``; ``(nan, nan, nan * 3)`` without obstacles.
     """
     if not obstacles:
         return math.nan, math.nan, np.full(3, np.nan)
-    s, P = _densify(np.asarray(shape.s), np.asarray(shape.positions))
+    s, P, _ = densified(shape)
     best = (math.inf, math.nan, np.full(3, np.nan))
     for obs in obstacles:
         d = obs.distance(P)
@@ -145,12 +163,8 @@ def barrier_points(shape, obstacles: Sequence[Obstacle], count: int) -> list[flo
     first."""
     if not obstacles:
         return []
-    s, P = _densify(np.asarray(shape.s), np.asarray(shape.positions))
+    s, P, _ = densified(shape)
     keep = s > 0.0
     s, P = s[keep], P[keep]
     d = np.min(np.vstack([o.distance(P) for o in obstacles]), axis=0)
-    left = np.r_[np.inf, d[:-1]]
-    right = np.r_[d[1:], np.inf]
-    local = [int(j) for j in np.flatnonzero((d <= left) & (d <= right))
-             if j == 0 or d[j - 1] != d[j]]
-    return [float(s[j]) for j in sorted(local, key=lambda j: d[j])[:count]]
+    return [float(s[j]) for j in _local_minima(d)[:count]]
