@@ -111,3 +111,23 @@ class SimulationError(CtrqpError, RuntimeError):
         super().__init__(message)
         self.step = step
         self.result = result
+
+
+class BatchError(CtrqpError, ValueError):
+    """A batch evaluation (:mod:`ctrqp.batch`) was given malformed input: the shape of the
+    joint vectors or wrenches, an unknown quantity, a missing direction, a bad chunk size or
+    engine, or a map spec that cannot be evaluated."""
+
+
+class SchedulerError(CtrqpError, ConnectionError):
+    """The Dask scheduler of a batch run cannot be reached (address, timeout), or the
+    distributed extra (``pip install -e ".[distributed]"``) is not installed."""
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """A batch run was interrupted (Ctrl-C): the workers were stopped and ``results`` holds
+    every finished chunk (rows of the others carry the status ``not_run``)."""
+
+    def __init__(self, message: str, *, results=None):
+        super().__init__(message)
+        self.results = results

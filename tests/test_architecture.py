@@ -2,7 +2,7 @@
 
 Data flows one way: description -> mechanics -> derivatives -> robot / configuration ->
 manipulability, weights, scene -> tasks -> solvers -> indices -> results -> recorder ->
-control -> scenario -> blueprint -> logging / plotting -> bench -> cli. A module may import
+control -> scenario -> blueprint -> logging / plotting -> batch -> bench -> cli. A module may import
 only from its own package or from lower layers -- also inside functions.
 """
 
@@ -34,6 +34,7 @@ LAYERS = [
     ["scenario"],
     ["blueprint"],
     ["logging", "plotting"],
+    ["batch"],
     ["bench"],
     ["cli"],
     ["__main__"],

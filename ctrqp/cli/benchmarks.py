@@ -14,6 +14,7 @@ __all__ = [
     "bench_fk",
     "bench_fuzz",
     "bench_hessian",
+    "bench_map",
     "bench_qp",
     "bench_scenarios",
     "bench_stability",
@@ -143,5 +144,19 @@ def bench_qp(args) -> int:
     say(args, f"solver call with soft rows / priorities ({data['levels']['backend']}, "
               "same configurations, median ms): " + ", ".join(
                   f"{k} {v:.3f}" for k, v in data["levels"]["median_ms"].items()))
+    _write_json(args, data)
+    return 0
+
+
+def bench_map(args) -> int:
+    """``ctrqp bench map``: :func:`ctrqp.bench.maps.bench_map` (batch maps, issue 13)."""
+    from ctrqp.bench.maps import bench_map as run
+    from ctrqp.bench.maps import table
+
+    _start(args)
+    parts = tuple(args.parts.split(",")) if args.parts else None
+    data = run(parts=parts, quiet=not progress(args),
+               **_given(args, "samples", "seed", "workers", "hessian_samples", "memory"))
+    say(args, table(data))
     _write_json(args, data)
     return 0

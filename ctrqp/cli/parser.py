@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import NoReturn
 
-from ctrqp.cli import benchmarks, commands
+from ctrqp.cli import benchmarks, commands, maps
 from ctrqp.robot import PRESETS
 from ctrqp.version import __version__
 
@@ -163,9 +163,41 @@ def _bench(sub) -> None:
                     samples=2400, what="random loaded configurations", workers="1")
     fz.add_argument("--starts", type=POSITIVE, default=None, metavar="K",
                     help="random Newton starts of the reference search (default 300)")
+    bm = _benchmark(kinds, "map", "batch maps: configurations/s tip-only, with J and VMI, the "
+                    "Hessian set; 1 vs 2 workers; local vs Dask; memory", benchmarks.bench_map,
+                    samples=4000, workers="1 and every core")
+    bm.add_argument("--hessian-samples", type=POSITIVE, default=None, metavar="N",
+                    help="configurations of the Hessian-set case (default 2000; the paper's "
+                         "benchmark has 10000)")
+    bm.add_argument("--parts", default=None, metavar="LIST",
+                    help="comma-separated cases: tip, jvmi, hessian, scaling, dask, memory "
+                         "(default all but memory)")
+    bm.add_argument("--memory", type=POSITIVE, nargs="+", default=None, metavar="N",
+                    help="row counts of the memory case: peak memory of a tip-only map "
+                         "streamed to .npz (default 20000 100000)")
     _benchmark(kinds, "qp", "QP backends on hard problems: failures, agreement, time; cost "
                "of soft rows and priority levels", benchmarks.bench_qp, samples=200,
                what="random problems")
+
+
+def _map(sub) -> None:
+    mp = sub.add_parser("map", help="a batch map from a map spec (TOML): arrays, figure, "
+                                    "recording",
+                        description="Evaluate the configurations of a map spec (grid or random "
+                                    "samples) on local processes or a Dask cluster; write the "
+                                    "arrays, a figure and a rerun recording of the workspace.")
+    mp.add_argument("file", help="map spec (TOML), e.g. tasks/workspace.toml")
+    mp.add_argument("--out", metavar="PATH", help="write the arrays (.npz or .parquet), "
+                                                  "streamed chunk by chunk")
+    mp.add_argument("--plot", metavar="PATH", help="write the figure (.png, .pdf, .svg, ...)")
+    mp.add_argument("--rrd", metavar="PATH", help="write a rerun recording of the point cloud")
+    mp.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                    help="a Dask scheduler to run on (tcp://host:8786; default: local "
+                         "processes)")
+    mp.add_argument("--workers", type=POSITIVE, default=None, metavar="W",
+                    help="local worker processes (default: every core)")
+    _common(mp)
+    mp.set_defaults(func=maps.cmd_map)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -178,5 +210,6 @@ def build_parser() -> argparse.ArgumentParser:
                            parser_class=_Parser)
     _info(sub)
     _simulations(sub)
+    _map(sub)
     _bench(sub)
     return p

@@ -20,7 +20,7 @@ from ctrqp.scene import Capsule, Cuboid, Obstacle, PointCloud, Sphere, Trajector
 from ctrqp.solvers import SOLVERS, parse_spec
 from ctrqp.tasks import task_types
 
-__all__ = ["load_scenario", "parse_scenario"]
+__all__ = ["load_scenario", "parse_load", "parse_robot", "parse_scenario"]
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -345,3 +345,15 @@ def _default_name(cls, ttype: str, options: dict) -> str:
     if default is not None and isinstance(default.default, str):
         return default.default
     return str(options.get("kind", ttype))
+
+
+def parse_robot(t: Table) -> Robot:
+    """The ``[robot]`` table of a task file (``preset = ...`` or ``tubes = [...]``, with
+    ``max_step``, ``name``, ``ordered_bases``), for the other kinds of files that name a
+    robot (e.g. map specs, :mod:`ctrqp.batch.spec`)."""
+    return _parse_robot(t)
+
+
+def parse_load(t: Table) -> np.ndarray:
+    """The ``[load]`` table of a task file (``force``, ``moment``) as a wrench ``[F, L]``."""
+    return _parse_load(t)

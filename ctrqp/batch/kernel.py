@@ -1,0 +1,146 @@
+"""The one seam of a batch evaluation: :func:`evaluate_chunk` turns a chunk of configurations
+(already in evaluation order) into the arrays of the quantities asked for.
+
+Everything else of :mod:`ctrqp.batch` (inputs, ordering, chunking, engines, outputs) only
+calls this function, so a fused batch kernel can replace its body without touching the rest.
+This body uses the public mechanics API row by row:
+:func:`ctrqp.mechanics.shooting.solve_shape`, :func:`ctrqp.derivatives.kinematics_at` and
+:mod:`ctrqp.manipulability` (through :data:`~ctrqp.batch.quantities.QUANTITIES`).
+
+Starts (``start``):
+
+``"cold"`` (default)
+    every row is solved cold, exactly as ``robot.solve(q, w)`` alone would (the same code
+    path, so the same bits): the equilibrium of each row does not depend on its neighbours.
+``"warm"``
+    each row is warm-started from the previous row of its chain (``chain_starts`` marks the
+    first row of each chain, solved cold). A warm start is kept when it converged by chord
+    or Newton iterations on an elastically stable equilibrium; otherwise the row is solved
+    cold, and where the cold solve's equilibrium differs from the warm one the row holds the
+    cold values with the status ``branch``. A warm start that lands on another *stable*
+    equilibrium than the cold solve (the multi-stable parts of the joint space) is not
+    detected: measured on the paper robot, unloaded, about 3 rows in 1000 random samples.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from ctrqp.batch import status as st
+from ctrqp.batch.quantities import FIRST, QUANTITIES, SECOND, columns, order_needed
+from ctrqp.derivatives import kinematics_at
+from ctrqp.errors import ConfigurationError, ConvergenceError, CtrqpError, CtrqpWarning
+from ctrqp.mechanics.shape import Shape
+from ctrqp.mechanics.shooting import solve_shape
+from ctrqp.mechanics.stages import unknown_scale
+
+__all__ = ["ROW_SECONDS", "STARTS", "evaluate_chunk", "same_equilibrium"]
+
+ROW_SECONDS = {0: 2.5e-3, 1: 4.5e-3, 2: 7e-3}
+"""Seconds one row of this body costs on one core by derivative order (the paper robot, cold
+starts): what the default chunk size is computed from."""
+
+STARTS = ("cold", "warm")
+"""The start policies of :func:`evaluate_chunk`."""
+
+WARM_METHODS = ("chord", "newton")
+"""Solve methods of a warm start that is kept without a cold check."""
+
+SAME = 1e-6
+"""Two equilibria are the same when their scaled unknowns differ by at most this (1/m)."""
+
+
+def same_equilibrium(robot, a: Shape, b: Shape) -> bool:
+    """Whether the shapes ``a`` and ``b`` of one configuration are the same equilibrium:
+    their scaled shooting unknowns ``y_u(0)`` agree to :data:`SAME`."""
+    return bool(np.max(np.abs(unknown_scale(robot) * (a.y_u0 - b.y_u0))) <= SAME)
+
+
+def _solve(robot, q, w, prev: Shape | None, start: str) -> tuple[Shape, int]:
+    """The row's shape and its status (``ok`` or ``branch``; ``unstable`` is set later)."""
+    if start == "cold" or prev is None:
+        return solve_shape(robot, q, w, check_stability=False), st.OK
+    try:
+        warm: Shape | None = solve_shape(robot, q, w, guess=prev, check_stability=False,
+                                         fallbacks=False)
+    except ConvergenceError:
+        warm = None
+    if warm is not None and warm.method in WARM_METHODS and warm.stable:
+        return warm, st.OK
+    cold = solve_shape(robot, q, w, check_stability=False)
+    if warm is None or same_equilibrium(robot, warm, cold):
+        return cold, st.OK
+    return cold, st.BRANCH
+
+
+def _fill(out: dict, i: int, names: Sequence[str], shape: Shape, hessians: int,
+          directions: Mapping[str, np.ndarray]) -> bool:
+    """Write the quantities of row ``i``; False when one of them failed (left NaN)."""
+    kin = kinematics_at(shape, hessians=hessians == SECOND) if hessians >= FIRST else None
+    ok = True
+    for name in names:
+        try:
+            out[name][i] = QUANTITIES[name].compute(shape, kin, directions.get(name))
+        except CtrqpError:
+            ok = False
+    return ok
+
+
+def _empty(names: Sequence[str], n: int, m: int) -> dict[str, np.ndarray]:
+    out = {}
+    for name, (shape, dtype) in columns(names, n).items():
+        fill = np.nan if dtype.kind == "f" else 0
+        out[name] = np.full((m, *shape), fill, dtype=dtype)
+    return out
+
+
+def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequence[str], *,
+                   directions: Mapping[str, np.ndarray] | None = None,
+                   chain_starts: np.ndarray | None = None,
+                   start: str = "cold") -> dict[str, np.ndarray]:
+    """Evaluate the rows ``qs`` (m x 2n, in evaluation order) under ``wrenches`` (m x 6).
+
+    ``quantities`` are names of :data:`~ctrqp.batch.quantities.QUANTITIES` (validated by the
+    caller), ``directions`` the unit directions of the oriented ones, ``chain_starts`` (m,)
+    marks the rows that begin a warm-start chain (default: the first row only) and
+    ``start`` is ``"cold"`` or ``"warm"`` (see the module notes). Returns ``{column: (m,
+    ...) array}`` with the quantities, ``status``, ``converged`` and ``residual`` of
+    :func:`~ctrqp.batch.quantities.columns`; no row is dropped and a failed row is NaN only
+    where its status says so (:mod:`ctrqp.batch.status`).
+    """
+    m = len(qs)
+    names = tuple(quantities)
+    out = _empty(names, robot.n, m)
+    order = order_needed(names)
+    dirs = dict(directions or {})
+    chain = np.zeros(m, dtype=bool) if chain_starts is None else np.asarray(chain_starts)
+    prev: Shape | None = None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CtrqpWarning)  # stability is a column, not a warning
+        for i in range(m):
+            q, w = qs[i], wrenches[i]
+            if i == 0 or chain[i]:
+                prev = None
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))):
+                out["status"][i], prev = st.INVALID, None
+                continue
+            try:
+                robot.check_q(q, strict=True)
+            except ConfigurationError:
+                out["status"][i], prev = st.OUTSIDE, None
+                continue
+            try:
+                shape, code = _solve(robot, q, w, prev, start)
+            except ConvergenceError as exc:
+                out["status"][i], out["residual"][i], prev = st.NO_EQUILIBRIUM, exc.residual, None
+                continue
+            if not _fill(out, i, names, shape, order, dirs):
+                code = st.QUANTITY_FAILED
+            elif code == st.OK and not shape.stable:
+                code = st.UNSTABLE
+            out["status"][i], out["residual"][i], prev = code, shape.residual, shape
+    out["converged"][:] = st.converged(out["status"])
+    return out

@@ -1,0 +1,176 @@
+"""``ctrqp bench map``: throughput of batch maps (issue 13) on this machine.
+
+Every case times the whole :func:`ctrqp.batch.evaluate` call on seeded random samples of the
+paper robot's joint space, unloaded (:class:`ctrqp.batch.Samples`), and reports
+configurations per second; "warm" cases time the same call on an engine that is already
+started (worker processes up, kernels loaded), "call" cases include the start:
+
+* ``tip``: tip only, every core; ``jvmi``: tip, J and VMI; ``hessian``: the Hessian set
+  (J, C, dJ, dC: the paper's Table 3 quantities);
+* ``scaling``: tip only on 1 and on every local worker (warm), the speed-up;
+* ``dask``: tip only on a Dask ``LocalCluster`` of one process per core against the local
+  engine (both warm, and the cluster's start);
+* ``memory``: the peak resident memory of a fresh process that streams a tip-only map of
+  N rows to ``.npz`` (its own, and the largest of its workers'), for each N.
+
+Benchmarks are not tests: nothing here asserts a time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import ctrqp.batch as cb
+from ctrqp.batch.dask_engine import DaskEngine
+from ctrqp.batch.engines import LocalEngine
+from ctrqp.robot import paper_robot
+
+__all__ = ["CASES", "bench_map", "table"]
+
+CASES = ("tip", "jvmi", "hessian", "scaling", "dask", "memory")
+"""The cases, in the order they run."""
+
+QUANTITIES = {"tip": ("tip",), "jvmi": ("tip", "J", "vmi"), "hessian": ("J", "C", "dJ", "dC")}
+
+
+def _timed(rows, quantities, engine) -> float:
+    robot = paper_robot()
+    t0 = time.perf_counter()
+    cb.evaluate(robot, rows, quantities=quantities, engine=engine, progress=False)
+    return time.perf_counter() - t0
+
+
+def _warm(engine, quantities) -> None:
+    """Start ``engine`` and load its kernels on a few rows."""
+    robot = paper_robot()
+    cb.evaluate(robot, cb.Samples(robot, 4 * cb.SEGMENT * engine.workers, 99),
+                quantities=quantities, engine=engine, progress=False)
+
+
+def _case(name: str, count: int, seed: int, workers: int | None) -> dict:
+    robot = paper_robot()
+    rows = cb.Samples(robot, count, seed)
+    engine = LocalEngine(workers)
+    t_call = _timed(rows, QUANTITIES[name], engine)  # includes the start of the workers
+    t_warm = _timed(rows, QUANTITIES[name], engine)
+    engine.close()
+    return {"rows": count, "workers": engine.workers, "call_s": t_call, "warm_s": t_warm,
+            "call_per_s": count / t_call, "warm_per_s": count / t_warm}
+
+
+def _scaling(count: int, seed: int, workers: int | None) -> dict:
+    rows = cb.Samples(paper_robot(), count, seed)
+    out = {}
+    for w in (1, workers or os.cpu_count() or 1):
+        engine = LocalEngine(w)
+        _warm(engine, ("tip",))
+        out[w] = _timed(rows, ("tip",), engine)
+        engine.close()
+    one, many = out[1], out[max(out)]
+    return {"rows": count, "seconds": {str(k): v for k, v in out.items()},
+            "speedup": one / many, "workers": max(out)}
+
+
+def _dask(count: int, seed: int, workers: int | None) -> dict:
+    rows = cb.Samples(paper_robot(), count, seed)
+    local = LocalEngine(workers)
+    _warm(local, ("tip",))
+    t_local = _timed(rows, ("tip",), local)
+    local.close()
+    t0 = time.perf_counter()
+    dask = DaskEngine(workers=workers)
+    t_start = time.perf_counter() - t0
+    try:
+        _warm(dask, ("tip",))
+        t_dask = _timed(rows, ("tip",), dask)
+        dashboard = dask.dashboard
+    finally:
+        dask.close()
+    return {"rows": count, "local_s": t_local, "dask_s": t_dask, "cluster_start_s": t_start,
+            "ratio": t_dask / t_local, "dashboard": dashboard}
+
+
+def _memory(counts: Sequence[int], seed: int) -> dict:
+    out = {}
+    for n in counts:
+        with tempfile.TemporaryDirectory() as tmp:
+            cmd = [sys.executable, "-m", "ctrqp.bench.maps", str(n), str(seed),
+                   str(Path(tmp) / "map.npz")]
+            done = subprocess.run(cmd, capture_output=True, text=True, check=True)
+            out[str(n)] = json.loads(done.stdout.strip().splitlines()[-1])
+    return out
+
+
+def bench_map(*, samples: int = 4000, seed: int = 0, workers: int | None = None,
+              hessian_samples: int = 2000, memory: Sequence[int] = (20_000, 100_000),
+              parts: Sequence[str] | None = None, quiet: bool = True,
+              json_path: str | None = None) -> dict:
+    """Run the cases ``parts`` (default: all but ``memory``); returns their figures."""
+    parts = tuple(parts or CASES[:-1])
+    unknown = sorted(set(parts) - set(CASES))
+    if unknown:
+        raise ValueError(f"unknown cases {unknown} (available: {', '.join(CASES)})")
+    data: dict = {"samples": samples, "seed": seed, "cpus": os.cpu_count()}
+    for part in parts:
+        if not quiet:
+            print(f"bench map: {part} ...", file=sys.stderr)
+        if part in ("tip", "jvmi"):
+            data[part] = _case(part, samples, seed, workers)
+        elif part == "hessian":
+            data[part] = _case(part, hessian_samples, seed, workers)
+        elif part == "scaling":
+            data[part] = _scaling(samples, seed, workers)
+        elif part == "dask":
+            data[part] = _dask(samples, seed, workers)
+        else:
+            data[part] = _memory(memory, seed)
+    return data
+
+
+def table(data: dict) -> str:
+    """The figures as lines of text."""
+    lines = [f"batch maps, paper robot, unloaded, random samples (seed {data['seed']}), "
+             f"{data['cpus']} cpus:"]
+    for name in ("tip", "jvmi", "hessian"):
+        if name in data:
+            d = data[name]
+            lines.append(f"  {name:8s} {d['rows']:>8d} rows, {d['workers']} workers: "
+                         f"{d['call_per_s']:9.0f}/s whole call ({d['call_s']:.2f} s), "
+                         f"{d['warm_per_s']:9.0f}/s warm ({d['warm_s']:.2f} s)")
+    if "scaling" in data:
+        d = data["scaling"]
+        secs = ", ".join(f"{k} worker(s) {v:.2f} s" for k, v in d["seconds"].items())
+        lines.append(f"  scaling  tip only, {d['rows']} rows: {secs}: x{d['speedup']:.2f}")
+    if "dask" in data:
+        d = data["dask"]
+        lines.append(f"  dask     tip only, {d['rows']} rows: local {d['local_s']:.2f} s, "
+                     f"LocalCluster {d['dask_s']:.2f} s (x{d['ratio']:.2f}; cluster start "
+                     f"{d['cluster_start_s']:.1f} s), dashboard {d['dashboard']}")
+    for n, d in data.get("memory", {}).items():
+        lines.append(f"  memory   tip only, {int(n):>8d} rows streamed to .npz: peak RSS "
+                     f"{d['parent_mb']:.0f} MB (process), {d['worker_mb']:.0f} MB (largest "
+                     f"worker), {d['seconds']:.1f} s")
+    return "\n".join(lines)
+
+
+def _memory_child(n: int, seed: int, path: str) -> None:
+    """The memory case's process: stream ``n`` tip-only rows to ``path``; print figures."""
+    robot = paper_robot()
+    t0 = time.perf_counter()
+    cb.stream(robot, cb.Samples(robot, n, seed), path, quantities=("tip",), progress=False)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    workers = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    print(json.dumps({"parent_mb": peak, "worker_mb": workers,
+                      "seconds": time.perf_counter() - t0}))
+
+
+if __name__ == "__main__":
+    _memory_child(int(sys.argv[1]), int(sys.argv[2]), sys.argv[3])
