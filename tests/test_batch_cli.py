@@ -101,3 +101,14 @@ def test_spec_robot_table_is_the_task_files(tmp_path):
     assert spec.robot.n == 2 and spec.robot.max_step == 0.002
     with pytest.raises(ScenarioError, match="robot"):
         parse_map({**data, "robot": {"preset": "paper", "tube": []}})
+
+
+def test_map_figure_panels(robot):
+    from ctrqp.batch.figure import plot_map
+
+    out = cb.evaluate(robot, cb.Samples(robot, 20, seed=1), quantities=("tip", "vmi"),
+                      engine="serial", progress=False)
+    fig = plot_map(out, "vmi", unit="m^3", title="t")
+    titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
+    assert [t[:3] for t in titles] == ["(A)", "(B)", "(C)", "(D)"]
+    assert "20 configurations (ok 20)" in fig.get_suptitle()

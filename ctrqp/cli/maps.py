@@ -53,6 +53,8 @@ def cmd_map(args) -> int:
     check_output(args.rrd, "--rrd", ("rrd",))
     spec = load_map(args.file)
     engine = _engine(args)
+    if getattr(engine, "dashboard", None) and not progress(args):
+        say(args, f"Dask dashboard at {engine.dashboard}")  # the bar's line says it otherwise
     announce_compile()
     warm_up()
     try:
