@@ -4,7 +4,7 @@ Design A is the paper's robot (Table 2: curvatures 20, 10, 5 1/m); design B bend
 inner tubes less (14 and 7 1/m) and gives them 20 mm longer curved sections. Both are mapped
 on the same seeded random samples of their joint spaces (base rotations uniform, exposed
 lengths 10 .. 200 mm that fit the tubes), unloaded, every configuration solved cold, and
-compared by the volume of the 2 mm voxels their tips reach and the mean tip VMI
+compared by the volume of the convex hull of their tips and the mean tip VMI
 ``sqrt(det(Jp Jp^T))`` over the converged rows::
 
     python examples/tube_design.py [--samples N] [--engine serial|local|dask]

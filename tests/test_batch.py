@@ -201,11 +201,13 @@ def test_statuses_are_documented():
         assert f"``{name}``" in cb.quantities.__doc__
 
 
-def test_workspace_volume_counts_voxels():
+def test_workspace_volume_is_the_hull_of_the_tips():
     from ctrqp.batch.summary import workspace_volume
 
-    pts = np.array([[0.0, 0.0, 0.0], [0.0005, 0.0, 0.0], [0.003, 0.0, 0.0], [np.nan] * 3])
-    assert workspace_volume(pts, 0.002) == pytest.approx(2 * 0.002**3)
+    cube = np.array([[x, y, z] for x in (0, 0.01) for y in (0, 0.02) for z in (0, 0.03)])
+    inside = np.full((5, 3), 0.005)
+    assert workspace_volume(np.vstack([cube, inside, [[np.nan] * 3]])) == pytest.approx(6e-6)
+    assert workspace_volume(cube[:, [0, 1, 1]]) == 0.0  # flat
 
 
 def test_threads_are_not_needed_for_the_serial_engine(robot):

@@ -1,5 +1,7 @@
-"""Figures of merit of a map: the workspace volume of its tip cloud and the statistics of an
-index over the rows that have an equilibrium."""
+"""Figures of merit of a map: the workspace volume of its tip cloud (the volume of its convex
+hull: it converges from below as samples are added, unlike a count of occupied voxels, which
+grows with the number of samples) and the statistics of an index over the rows that have an
+equilibrium."""
 
 from __future__ import annotations
 
@@ -7,22 +9,22 @@ import numpy as np
 
 from ctrqp.batch.status import converged, status_counts
 
-__all__ = ["VOXEL", "index_values", "summarize", "workspace_volume"]
-
-VOXEL = 2e-3
-"""Edge of the voxels that measure a workspace volume (m)."""
+__all__ = ["index_values", "summarize", "workspace_volume"]
 
 
-def workspace_volume(tips: np.ndarray, voxel: float = VOXEL) -> float:
-    """Volume (m^3) of the voxels of edge ``voxel`` that hold at least one tip of ``tips``
-    (N x 3; rows with NaN ignored): the reachable workspace sampled by the map, at that
-    resolution."""
+def workspace_volume(tips: np.ndarray) -> float:
+    """Volume (m^3) of the convex hull of the tips ``tips`` (N x 3; rows with NaN ignored;
+    0 for fewer than four points or a flat cloud)."""
+    from scipy.spatial import ConvexHull, QhullError
+
     pts = np.asarray(tips, dtype=float).reshape(-1, 3)
     pts = pts[np.all(np.isfinite(pts), axis=1)]
-    if not len(pts):
+    if len(pts) < 4:
         return 0.0
-    cells = np.unique(np.floor(pts / voxel).astype(np.int64), axis=0)
-    return float(len(cells) * voxel**3)
+    try:
+        return float(ConvexHull(pts).volume)
+    except QhullError:  # all points on a plane or a line
+        return 0.0
 
 
 def index_values(arrays: dict, color: str) -> np.ndarray:

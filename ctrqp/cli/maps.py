@@ -35,7 +35,7 @@ def _report(args, run: dict) -> None:
               f"{run['engine']}, chunks of {run['chunk']}")
     say(args, "status: " + ", ".join(f"{k} {n}" for k, n in run["status"].items()))
     color = run["color"]
-    line = f"workspace volume {run['workspace_volume_m3'] * 1e6:.4g} cm^3 (2 mm voxels)"
+    line = f"workspace volume {run['workspace_volume_m3'] * 1e6:.4g} cm^3 (convex hull)"
     if f"mean_{color}" in run:
         line += (f"; {color}: mean {run[f'mean_{color}']:.4g}, min {run[f'min_{color}']:.4g}, "
                  f"max {run[f'max_{color}']:.4g}")
