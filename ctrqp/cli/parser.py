@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import NoReturn
 
-from ctrqp.cli import benchmarks, commands
+from ctrqp.cli import benchmarks, commands, maps
 from ctrqp.robot import PRESETS
 from ctrqp.version import __version__
 
@@ -135,9 +135,18 @@ def _bench(sub) -> None:
                                        "one run, success fractions of randomised cases.")
     kinds = bench.add_subparsers(dest="what", required=True, metavar="BENCHMARK",
                                  parser_class=_Parser)
-    alone = "1: timings without contention"
+    _bench_mechanics(kinds)
+    _bench_control(kinds)
+    _bench_batch(kinds)
+
+
+ALONE = "1: timings without contention"
+
+
+def _bench_mechanics(kinds) -> None:
+    """The benchmarks of the mechanics: fk, hessian, step, accuracy, stability, fuzz."""
     fk = _benchmark(kinds, "fk", "shape solves: cold, warm-started, with J and C",
-                    benchmarks.bench_fk, samples=100, workers=alone)
+                    benchmarks.bench_fk, samples=100, workers=ALONE)
     hs = _benchmark(kinds, "hessian", "the paper's Table 3: J, C, dJ, dC by derivative "
                     "propagation vs finite differences", benchmarks.bench_hessian,
                     samples=1000, workers="2")
@@ -157,6 +166,18 @@ def _bench(sub) -> None:
         sp.add_argument("--baseline", metavar="MODULE", default=None,
                         help="an importable copy of an earlier ctrqp (e.g. ctrqp_base), timed "
                              "side by side on the same configurations")
+    _benchmark(kinds, "stability", "cost of the elastic stability measure and its gradient "
+               "against the Hessian set", benchmarks.bench_stability, samples=100,
+               what="random configurations (half loaded)", workers=ALONE)
+    fz = _benchmark(kinds, "fuzz", "cold solves of random loaded configurations: failures "
+                    "with and without the fallback stages", benchmarks.bench_fuzz,
+                    samples=2400, what="random loaded configurations", workers="1")
+    fz.add_argument("--starts", type=POSITIVE, default=None, metavar="K",
+                    help="random Newton starts of the reference search (default 300)")
+
+
+def _bench_control(kinds) -> None:
+    """The benchmarks of the controllers: scenarios, endurance, qp."""
     sc = _benchmark(kinds, "scenarios", "randomised cases of the shipped task files: "
                     "fractions that reach their goals", benchmarks.bench_scenarios,
                     samples=40, what="cases per scenario", workers="2")
@@ -166,17 +187,48 @@ def _bench(sub) -> None:
                     "step time, memory", benchmarks.bench_endurance)
     en.add_argument("--loops", type=POSITIVE, default=100, metavar="N",
                     help="how many times the square is repeated (default 100)")
-    _benchmark(kinds, "stability", "cost of the elastic stability measure and its gradient "
-               "against the Hessian set", benchmarks.bench_stability, samples=100,
-               what="random configurations (half loaded)", workers=alone)
-    fz = _benchmark(kinds, "fuzz", "cold solves of random loaded configurations: failures "
-                    "with and without the fallback stages", benchmarks.bench_fuzz,
-                    samples=2400, what="random loaded configurations", workers="1")
-    fz.add_argument("--starts", type=POSITIVE, default=None, metavar="K",
-                    help="random Newton starts of the reference search (default 300)")
     _benchmark(kinds, "qp", "QP backends on hard problems: failures, agreement, time; cost "
                "of soft rows and priority levels", benchmarks.bench_qp, samples=200,
                what="random problems")
+
+
+def _bench_batch(kinds) -> None:
+    """The benchmark of batch maps."""
+    flags = {
+        "--hessian-samples": dict(type=POSITIVE, metavar="N",
+                                  help="configurations of the Hessian-set case (default 2000; "
+                                       "the paper's benchmark has 10000)"),
+        "--parts": dict(metavar="LIST", help="comma-separated cases: tip, jvmi, hessian, "
+                                             "scaling, dask, memory (default all but memory)"),
+        "--memory": dict(type=POSITIVE, nargs="+", metavar="N",
+                         help="row counts of the memory case: peak memory of a tip-only map "
+                              "streamed to .npz (default 20000 100000)"),
+    }
+    bm = _benchmark(kinds, "map", "batch maps: configurations/s tip-only, with J and VMI, the "
+                    "Hessian set; 1 vs 2 workers; local vs Dask; memory", benchmarks.bench_map,
+                    samples=4000, workers="1 and every core")
+    for flag, options in flags.items():
+        bm.add_argument(flag, default=None, **options)
+
+
+def _map(sub) -> None:
+    mp = sub.add_parser("map", help="a batch map from a map spec (TOML): arrays, figure, "
+                                    "recording",
+                        description="Evaluate the configurations of a map spec (grid or random "
+                                    "samples) on local processes or a Dask cluster; write the "
+                                    "arrays, a figure and a rerun recording of the workspace.")
+    mp.add_argument("file", help="map spec (TOML), e.g. maps/workspace.toml")
+    mp.add_argument("--out", metavar="PATH", help="write the arrays (.npz or .parquet), "
+                                                  "streamed chunk by chunk")
+    mp.add_argument("--plot", metavar="PATH", help="write the figure (.png, .pdf, .svg, ...)")
+    mp.add_argument("--rrd", metavar="PATH", help="write a rerun recording of the point cloud")
+    mp.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                    help="a Dask scheduler to run on (tcp://host:8786; default: local "
+                         "processes)")
+    mp.add_argument("--workers", type=POSITIVE, default=None, metavar="W",
+                    help="local worker processes (default: every core)")
+    _common(mp)
+    mp.set_defaults(func=maps.cmd_map)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -189,5 +241,6 @@ def build_parser() -> argparse.ArgumentParser:
                            parser_class=_Parser)
     _info(sub)
     _simulations(sub)
+    _map(sub)
     _bench(sub)
     return p

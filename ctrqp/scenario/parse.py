@@ -20,8 +20,8 @@ from ctrqp.scene import Capsule, Cuboid, Obstacle, PointCloud, Sphere, Trajector
 from ctrqp.solvers import SOLVERS, parse_spec
 from ctrqp.tasks import task_types
 
-__all__ = ["CONTROLLER_RESERVED", "load_scenario", "parse_scenario", "read_scenario",
-           "task_reserved"]
+__all__ = ["CONTROLLER_RESERVED", "load_scenario", "parse_load", "parse_robot", "parse_scenario",
+           "read_scenario", "task_reserved"]
 
 CONTROLLER_RESERVED = frozenset({"solver"})
 """Constructor parameters of a controller that a ``[[controllers]]`` entry may not set."""
@@ -361,3 +361,15 @@ def _default_name(cls, ttype: str, options: dict) -> str:
     if default is not None and isinstance(default.default, str):
         return default.default
     return str(options.get("kind", ttype))
+
+
+def parse_robot(t: Table) -> Robot:
+    """The ``[robot]`` table of a task file (``preset = ...`` or ``tubes = [...]``, with
+    ``max_step``, ``name``, ``ordered_bases``), for the other kinds of files that name a
+    robot (e.g. map specs, :mod:`ctrqp.batch.spec`)."""
+    return _parse_robot(t)
+
+
+def parse_load(t: Table) -> np.ndarray:
+    """The ``[load]`` table of a task file (``force``, ``moment``) as a wrench ``[F, L]``."""
+    return _parse_load(t)
