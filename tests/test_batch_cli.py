@@ -34,7 +34,7 @@ color = "vmi"
 
 
 def test_shipped_workspace_spec_parses():
-    spec = load_map(ROOT / "maps" / "workspace.toml")
+    spec = load_map(ROOT / "tasks" / "workspace.toml")
     assert spec.robot.name == "paper" and spec.color == "vmi"
     assert isinstance(spec.rows, cb.Samples) and spec.rows.count >= 10_000
     assert spec.quantities[0] == "tip" and "vmi" in spec.quantities

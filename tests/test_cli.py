@@ -234,6 +234,8 @@ def test_user_errors_are_one_line_before_any_work(tmp_path, capsys):
         (["frob"], "'frob'", "info"),
         (["info", "--gamma", "0.5", "0.05", "0.05"], "gamma_1", "0.5"),
         (["info", "--gamma", "0.05", "0.05"], "--gamma", "3 values"),
+        (["run", str(TASKS / "workspace.toml")], "map spec", "ctrqp map"),
+        (["map", square], "task file", "ctrqp run"),
     ]
     for argv, *texts in cases:
         _one_line_usage_error([*argv, "--quiet"] if argv[0] != "frob" else argv, capsys,

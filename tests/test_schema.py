@@ -17,7 +17,8 @@ from ctrqp.scenario.schema import TableSchema, entry_options, task_file_schema
 from ctrqp.solvers import SOLVERS, parse_spec
 from ctrqp.tasks import task_types
 
-TASKS = sorted((Path(__file__).resolve().parents[1] / "tasks").glob("*.toml"))
+TASKS = [p for p in sorted((Path(__file__).resolve().parents[1] / "tasks").glob("*.toml"))
+         if "start" in tomllib.loads(p.read_text())]  # not the map specs (ctrqp map)
 UNKNOWN = "zzz_not_a_key"
 
 

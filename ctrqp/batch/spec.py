@@ -1,5 +1,5 @@
 """Map specs: TOML files that say which robot, which configurations, which load and which
-quantities a map evaluates (``ctrqp map FILE.toml``; ``maps/workspace.toml``)::
+quantities a map evaluates (``ctrqp map FILE.toml``; ``tasks/workspace.toml``)::
 
     name = "workspace"                 # optional, default: the file's stem
     description = "..."
@@ -166,6 +166,9 @@ def _output(t: Table, source: str) -> tuple[tuple[str, ...], str, dict, str, int
 def parse_map(data: dict, *, source: str = "<map>", default_name: str = "map") -> MapSpec:
     """Validate a map spec given as a dict (the parsed TOML)."""
     top = Table(source, "", data)
+    if "start" in top.data and not {"samples", "grid"} & top.data.keys():
+        raise top.error(None, "a task file ([start], no [samples] or [grid]), not a map spec: "
+                              "run it with `ctrqp run FILE`")
     name = top.string("name", default_name)
     description = top.string("description", "")
     robot = parse_robot(top.sub("robot", {"preset": "paper"}))

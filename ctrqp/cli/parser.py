@@ -217,7 +217,7 @@ def _map(sub) -> None:
                         description="Evaluate the configurations of a map spec (grid or random "
                                     "samples) on local processes or a Dask cluster; write the "
                                     "arrays, a figure and a rerun recording of the workspace.")
-    mp.add_argument("file", help="map spec (TOML), e.g. maps/workspace.toml")
+    mp.add_argument("file", help="map spec (TOML), e.g. tasks/workspace.toml")
     mp.add_argument("--out", metavar="PATH", help="write the arrays (.npz or .parquet), "
                                                   "streamed chunk by chunk")
     mp.add_argument("--plot", metavar="PATH", help="write the figure (.png, .pdf, .svg, ...)")

@@ -59,6 +59,9 @@ def read_scenario(top: Table, default_name: str = "scenario") -> Scenario:
     """Validate the task file's top table ``top`` (:func:`parse_scenario` of a
     :class:`~ctrqp.scenario.table.Table`; :mod:`ctrqp.scenario.schema` passes probes)."""
     source = top.source
+    if "start" not in top.data and {"samples", "grid"} & top.data.keys():
+        raise top.error(None, "a map spec ([samples] or [grid], no [start]), not a task file: "
+                              "run it with `ctrqp map FILE`")
     name = top.string("name", default_name)
     description = top.string("description", "")
     dt = top.number("dt", 0.5, low=0.0, low_open=True, unit="s")
