@@ -133,3 +133,31 @@ def test_info(name, capsys):
     assert f"gamma = {[60.0] * n} mm" in out
     assert main(["info", "--preset", name, "--gamma", "0.05"]) == 2
     assert f"needs {n} values" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_benchmarks(name, tmp_path):
+    """Every mechanics benchmark and the step benchmark run on the preset (``--preset``)."""
+    import json
+
+    from ctrqp import bench
+    from ctrqp.bench.accuracy import accuracy
+    from ctrqp.bench.stability import bench_stability
+    from ctrqp.bench.step import bench_step
+
+    out = tmp_path / "fk.json"
+    assert main(["bench", "fk", "--preset", name, "--samples", "2", "--quiet",
+                 "--json", str(out)]) == 0
+    fk = json.loads(out.read_text())
+    assert fk["preset"] == name and fk["ctrqp"]["tip_error_m"]["max"] < 1e-8
+    legacy = bench.fk(samples=2, quiet=True, preset=name, legacy=True)
+    assert legacy["set"] == "legacy" and legacy["ctrqp"]["tip_error_m"]["max"] < 1e-8
+    hs = bench.hessian(samples=2, subset=1, workers=1, quiet=True, preset=name)
+    assert hs["solved"] == 2 and hs["columns"]["DP 9mm"]["max_rel_error"] < 1e-5
+    step = bench_step(samples=2, backends=["daqp"], preset=name)
+    assert step["preset"] == name
+    assert all(r["failures"] == 0 and r["step"]["n"] == 2 for r in step["solvers"].values())
+    stab = bench_stability(samples=2, quiet=True, preset=name)
+    assert stab["preset"] == name and stab["hessian_set_ms"]["median"] > 0.0
+    acc = accuracy(samples=1, steps=(0.009,), workers=1, quiet=True, preset=name)
+    assert acc["table"]["ctrqp 9mm"]["tip"] < 1e-8

@@ -9,12 +9,12 @@ import dataclasses
 import numpy as np
 
 from ctrqp.bench import sets
-from ctrqp.bench.common import codes, emit, module, run_cases
+from ctrqp.bench.common import codes, emit, module, robot_of, run_cases
 from ctrqp.derivatives import propagate
 from ctrqp.errors import CtrqpError
 from ctrqp.mechanics import core
 from ctrqp.mechanics.adaptive import evaluate_adaptive
-from ctrqp.robot import paper_robot
+from ctrqp.robot import preset as preset_robot
 
 __all__ = ["ACCURACY_STEPS", "REFERENCE_RTOL", "accuracy", "errors", "reference_kinematics",
            "reference_solution", "relative_error"]
@@ -75,8 +75,8 @@ ACCURACY_STEPS = (0.012, 0.009, 0.006, 0.004, 0.003, 0.002)
 
 
 def _accuracy_case(args):
-    case, steps, baseline = args
-    robot = paper_robot()
+    case, steps, baseline, preset = args
+    robot = preset_robot(preset)
     try:
         previous = robot.solve(case.previous, case.wrench)
         shape = robot.solve(case.q, case.wrench, guess=previous)
@@ -87,7 +87,7 @@ def _accuracy_case(args):
     for pkg in codes(baseline):
         kin_at = module(pkg, "derivatives").kinematics_at
         for step in steps:
-            r = pkg.paper_robot(max_step=step)
+            r = robot_of(pkg, preset, step)
             s = r.solve(case.q, case.wrench, guess=r.solve(case.previous, case.wrench))
             out[(pkg.__name__, step)] = errors(s.tip_position, kin_at(s, hessians=True),
                                                ref_tip, ref)
@@ -95,18 +95,22 @@ def _accuracy_case(args):
 
 
 def accuracy(samples: int = 30, seed: int = 0, steps=ACCURACY_STEPS, json_path: str | None = None,
-             quiet: bool = False, workers: int = 2, *, baseline: str | None = None) -> dict:
+             quiet: bool = False, workers: int = 2, *, baseline: str | None = None,
+             preset: str = "paper") -> dict:
     """The README's accuracy table: max over the honest set of the tip error (m) and the
     relative errors of J, C, dJ, dC against the DOP853 reference (rtol 1e-10), per step bound
-    (and for the baseline package on the same configurations)."""
-    cases = sets.honest_cases(paper_robot(), samples, seed)
-    rows = [r for r in run_cases(_accuracy_case, [(c, tuple(steps), baseline) for c in cases],
+    (and for the baseline package on the same configurations), for the robot ``preset``."""
+    cases = sets.honest_cases(preset_robot(preset), samples, seed)
+    rows = [r for r in run_cases(_accuracy_case,
+                                 [(c, tuple(steps), baseline, preset) for c in cases],
                             workers, quiet, "bench accuracy", baseline) if r]
     names = [pkg.__name__ for pkg in codes(baseline)]
     keys = ("tip", "J", "C", "dJ", "dC")
-    result = {"samples": samples, "seed": seed, "solved": len(rows), **sets.fractions(cases),
+    result = {"samples": samples, "seed": seed, "preset": preset, "solved": len(rows),
+              **sets.fractions(cases),
               "reference": f"DOP853 rtol {REFERENCE_RTOL:g}", "table": {}}
-    lines = [f"accuracy against DOP853 (rtol {REFERENCE_RTOL:g}), max over {len(rows)} of "
+    lines = [f"accuracy against DOP853 (rtol {REFERENCE_RTOL:g}), {preset} robot, max over "
+             f"{len(rows)} of "
              f"{sets.describe(cases)} (seed {seed}):",
              f"{'code':14}{'max_step':>10}" + "".join(f"{k:>10}" for k in keys)]
     for name in names:

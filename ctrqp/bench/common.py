@@ -56,11 +56,19 @@ def module(pkg, name: str):
     return importlib.import_module(f"{pkg.__name__}.{name}")
 
 
-def robot_of(pkg):
-    """The paper robot of package ``pkg`` at the step bound its core recommends
-    (``core.STEP_BOUND``; a release without one: its default)."""
-    step = getattr(module(pkg, "mechanics.core"), "STEP_BOUND", None)
-    return pkg.paper_robot() if step is None else pkg.paper_robot(max_step=step)
+def robot_of(pkg, preset: str = "paper", max_step: float | None = None):
+    """The preset robot ``preset`` (:data:`ctrqp.robot.PRESETS`) of package ``pkg`` at
+    ``max_step``; by default at the step bound its core recommends (``core.STEP_BOUND``; a
+    release without one: its default). ``ValueError`` if ``pkg`` has no such preset (a
+    baseline release may have only the paper robot)."""
+    step = max_step
+    if step is None:
+        step = getattr(module(pkg, "mechanics.core"), "STEP_BOUND", None)
+    presets = getattr(module(pkg, "robot"), "PRESETS", {"paper": pkg.paper_robot})
+    if preset not in presets:
+        raise ValueError(f"{pkg.__name__} has no robot preset {preset!r} (it has "
+                         f"{', '.join(presets)})")
+    return presets[preset]() if step is None else presets[preset](step)
 
 
 def warm_up(baseline: str | None = None) -> None:

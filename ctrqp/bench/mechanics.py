@@ -26,7 +26,7 @@ from ctrqp.bench.accuracy import (
 from ctrqp.bench.common import codes, emit, module, robot_of, run_cases, stats, timed
 from ctrqp.derivatives import kinematics_at
 from ctrqp.mechanics import core
-from ctrqp.robot import paper_robot
+from ctrqp.robot import preset as preset_robot
 
 
 def _grids(steps: dict) -> str:
@@ -52,10 +52,11 @@ def _side_by_side(result: dict, keys: list[tuple[str, str]], names: list[str]) -
     return lines
 
 
-def _fk_code(pkg, case):
-    """Timings of one configuration with package ``pkg``: cold solve, warm solve, warm solve
-    with J and C; RHS evaluations, iterations, the warm tip and its ``y_u(0)``."""
-    robot = robot_of(pkg)
+def _fk_code(pkg, case, preset: str):
+    """Timings of one configuration with package ``pkg``'s robot ``preset``: cold solve, warm
+    solve, warm solve with J and C; RHS evaluations, iterations, the warm tip and its
+    ``y_u(0)``."""
+    robot = robot_of(pkg, preset)
     kin_at = module(pkg, "derivatives").kinematics_at
     q, w = case.q, case.wrench
     previous = robot.solve(case.previous, w)
@@ -67,9 +68,9 @@ def _fk_code(pkg, case):
 
 
 def _fk_case(args):
-    case, baseline = args
-    out = [_fk_code(pkg, case) for pkg in codes(baseline)]
-    _, ref_tip = reference_solution(paper_robot(), case.q, case.wrench, out[0][7])
+    case, baseline, preset = args
+    out = [_fk_code(pkg, case, preset) for pkg in codes(baseline)]
+    _, ref_tip = reference_solution(preset_robot(preset), case.q, case.wrench, out[0][7])
     return [(*r[:6], float(np.linalg.norm(r[6] - ref_tip))) for r in out]
 
 
@@ -82,22 +83,26 @@ FK_KEYS = [("cold_ms", "cold solve (ms)"), ("warm_ms", "warm solve (ms)"),
 
 
 def fk(samples: int = 100, seed: int = 0, json_path: str | None = None, quiet: bool = False,
-       workers: int = 1, *, legacy: bool = False, baseline: str | None = None) -> dict:
+       workers: int = 1, *, legacy: bool = False, baseline: str | None = None,
+       preset: str = "paper") -> dict:
     """Cold and warm-started shape solves and the warm solve with J and C over a fixed random
-    set (half loaded), with the tip error against a SciPy DOP853 shooting reference."""
-    robot = paper_robot()
+    set (half loaded) of the robot ``preset``, with the tip error against a SciPy DOP853
+    shooting reference."""
+    robot = preset_robot(preset)
     cases = (sets.legacy_cases(robot, samples, seed, loaded=True) if legacy
              else sets.honest_cases(robot, samples, seed))
-    rows = run_cases(_fk_case, [(c, baseline) for c in cases], workers, quiet, "bench fk", baseline)
+    rows = run_cases(_fk_case, [(c, baseline, preset) for c in cases], workers, quiet,
+                     "bench fk", baseline)
     names = [pkg.__name__ for pkg in codes(baseline)]
-    steps = {pkg.__name__: robot_of(pkg).max_step for pkg in codes(baseline)}
-    result = {"samples": samples, "seed": seed, "max_step": steps,
+    steps = {pkg.__name__: robot_of(pkg, preset).max_step for pkg in codes(baseline)}
+    result = {"samples": samples, "seed": seed, "preset": preset, "max_step": steps,
               "set": "legacy" if legacy else "honest", **sets.fractions(cases)}
     for j, name in enumerate(names):
         cols = [np.array(c, dtype=float) for c in zip(*[r[j] for r in rows], strict=True)]
         cols[:3] = [c * 1e3 for c in cols[:3]]
         result[name] = {key: stats(c) for (key, _), c in zip(FK_KEYS, cols, strict=True)}
-    lines = [f"ctrqp bench fk ({result['set']} set): {sets.describe(cases)} (seed {seed}), "
+    lines = [f"ctrqp bench fk ({result['set']} set, {preset} robot): {sets.describe(cases)} "
+             f"(seed {seed}), "
              f"single thread, {_grids(steps)}",
              *_side_by_side(result, FK_KEYS, names)]
     return emit(result, lines, json_path, quiet)
@@ -121,10 +126,11 @@ HESSIAN_COLUMNS = (
 fixed-step scheme (derivative propagation, or the paper's finite differences on its grid)."""
 
 
-def _hessian_set(pkg, case):
-    """Time the Hessian set of one control step with package ``pkg``: FK warm-started from
-    the previous step's shape, then J, C, dJ, dC. ``None`` if a solve fails."""
-    robot = robot_of(pkg)
+def _hessian_set(pkg, case, preset: str):
+    """Time the Hessian set of one control step with package ``pkg``'s robot ``preset``: FK
+    warm-started from the previous step's shape, then J, C, dJ, dC. ``None`` if a solve
+    fails."""
+    robot = robot_of(pkg, preset)
     try:
         previous = robot.solve(case.previous, case.wrench)
         t = time.perf_counter()
@@ -138,11 +144,11 @@ def _hessian_set(pkg, case):
 
 
 def _hessian_case(args):
-    case, columns, baseline = args
+    case, columns, baseline, preset = args
     timings = []
     shapes = []
     for pkg in codes(baseline):
-        res = _hessian_set(pkg, case)
+        res = _hessian_set(pkg, case, preset)
         if res is None:
             return None
         timings.append(res[0])
@@ -152,8 +158,8 @@ def _hessian_case(args):
         return out
     ref = reference_kinematics(shapes[0])[1]
     for label, method, integrator, setting in columns:
-        col_robot = (paper_robot(max_step=setting) if integrator == "fixed"
-                     else robot_of(codes(None)[0]))
+        col_robot = (preset_robot(preset, setting) if integrator == "fixed"
+                     else robot_of(codes(None)[0], preset))
         col_shape = col_robot.solve(case.q, case.wrench, guess=shapes[0])
         if method == "dp":
             t, res = timed(lambda s=col_shape: kinematics_at(s, hessians=True))
@@ -204,7 +210,7 @@ HESSIAN_KEYS = [("hessian_set_ms", "Hessian set (ms)"), ("fk_warm_ms", "  of whi
 
 def hessian(samples: int = 1000, seed: int = 0, json_path: str | None = None,
             quiet: bool = False, workers: int = 2, subset: int = 50, *, legacy: bool = False,
-            baseline: str | None = None) -> dict:
+            baseline: str | None = None, preset: str = "paper") -> dict:
     """The paper's Table 3: Hessian set (J, C, dJ, dC) by derivative propagation (DP) and by
     the paper's finite-difference baseline (FD), per integrator setting, side by side.
 
@@ -214,29 +220,33 @@ def hessian(samples: int = 1000, seed: int = 0, json_path: str | None = None,
     (derivatives at a solved shape, best of 3, SciPy columns once) and the error against the
     DOP853 reference (:func:`reference_kinematics`, outside the timed region); ``subset=0``
     skips that table. The wall time is for ``workers`` processes. ``legacy``: the first
-    release's set (unloaded random joints, neighbour ``q + NEIGHBOUR``).
+    release's set (unloaded random joints, neighbour ``q + NEIGHBOUR``). ``preset`` names
+    the robot (:data:`ctrqp.robot.PRESETS`).
     """
     if samples < 1 or subset < 0 or workers < 1:
         raise ValueError(f"need samples >= 1, subset >= 0, workers >= 1; got {samples}, "
                          f"{subset}, {workers}")
-    robot = paper_robot()
+    robot = preset_robot(preset)
     if legacy:
         rng = np.random.default_rng(seed)
         cases = []
         for _ in range(samples):
             q = robot.random_q(rng)
-            cases.append(sets.Case(q=q + sets.NEIGHBOUR, wrench=np.zeros(6), previous=q,
-                                   overlap=sets.overlapping(robot, q + sets.NEIGHBOUR)))
+            near = q + sets.neighbour(robot)
+            cases.append(sets.Case(q=near, wrench=np.zeros(6), previous=q,
+                                   overlap=sets.overlapping(robot, near)))
     else:
         cases = sets.honest_cases(robot, samples, seed)
-    jobs = [(c, HESSIAN_COLUMNS if k < subset else (), baseline) for k, c in enumerate(cases)]
+    jobs = [(c, HESSIAN_COLUMNS if k < subset else (), baseline, preset)
+            for k, c in enumerate(cases)]
     t0 = time.perf_counter()
     rows = [r for r in run_cases(_hessian_case, jobs, workers, quiet, "bench hessian", baseline)
             if r]
     wall = time.perf_counter() - t0
     names = [pkg.__name__ for pkg in codes(baseline)]
-    steps = {pkg.__name__: robot_of(pkg).max_step for pkg in codes(baseline)}
-    result = {"samples": samples, "solved": len(rows), "seed": seed, "max_step": steps,
+    steps = {pkg.__name__: robot_of(pkg, preset).max_step for pkg in codes(baseline)}
+    result = {"samples": samples, "solved": len(rows), "seed": seed, "preset": preset,
+              "max_step": steps,
               "set": "legacy" if legacy else "honest", **sets.fractions(cases),
               "subset": min(subset, len(rows)), "workers": workers, "wall_s": wall,
               "columns": {}}
@@ -245,7 +255,8 @@ def hessian(samples: int = 1000, seed: int = 0, json_path: str | None = None,
                                                                   strict=True))
         result[name] = {"hessian_set_ms": stats(t_set * 1e3), "fk_warm_ms": stats(t_fk * 1e3),
                         "hessian_set_rhs_evaluations": stats(ev)}
-    lines = [f"ctrqp bench hessian ({result['set']} set): {sets.describe(cases)} (seed {seed}),"
+    lines = [f"ctrqp bench hessian ({result['set']} set, {preset} robot): "
+             f"{sets.describe(cases)} (seed {seed}),"
              f" {len(rows)} solved, {workers} worker(s), wall {wall:.1f} s"
              + (" (both codes)" if baseline else ""),
              f"Hessian set per control step (FK warm + J + C + dJ + dC, single thread; "

@@ -42,7 +42,13 @@ FORCE, MOMENT = 0.25, 5e-3
 """Bounds of the random tip wrench components (N, N m) of the loaded configurations."""
 
 NEIGHBOUR = np.array([2e-3, 2e-4, 2e-3, 2e-4, 2e-3, 2e-4])
-"""The legacy sets' joint offset of the warm-start neighbour (rad, m per joint pair)."""
+"""The legacy sets' joint offset of the warm-start neighbour of the paper robot (rad, m per
+joint pair; :func:`neighbour` for any robot)."""
+
+
+def neighbour(robot) -> np.ndarray:
+    """:data:`NEIGHBOUR` for ``robot``'s ``2 n`` joints (the same offset per tube)."""
+    return np.tile(NEIGHBOUR[:2], robot.n)
 
 
 @dataclass(frozen=True)
@@ -135,10 +141,11 @@ def legacy_cases(robot, samples: int, seed: int, *, loaded: bool) -> list[Case]:
         w = random_wrench(rng) if loaded and len(out) % 2 == 1 else np.zeros(6)
         try:
             robot.solve(q, w)
-            robot.solve(q + NEIGHBOUR, w)
+            robot.solve(q + neighbour(robot), w)
         except CtrqpError:
             continue
-        out.append(Case(q=q, wrench=w, previous=q + NEIGHBOUR, overlap=overlapping(robot, q)))
+        out.append(Case(q=q, wrench=w, previous=q + neighbour(robot),
+                        overlap=overlapping(robot, q)))
     return out
 
 
@@ -157,5 +164,5 @@ def describe(cases: list[Case]) -> str:
 
 
 __all__ = ["DT", "NEIGHBOUR", "OVERLAP_FRACTION", "VELOCITY_LIMITS", "Case", "control_step",
-           "describe", "fractions", "honest_cases", "legacy_cases", "overlapping",
+           "describe", "fractions", "honest_cases", "legacy_cases", "neighbour", "overlapping",
            "random_wrench"]

@@ -21,13 +21,14 @@ from ctrqp.mechanics import core
 from ctrqp.mechanics.shooting import TOLERANCE, solve_shape
 from ctrqp.mechanics.stability import elastic_stability, stability_gradient
 from ctrqp.robot import paper_robot
+from ctrqp.robot import preset as preset_robot
 
 __all__ = ["bench_stability", "fuzz_cold_solves"]
 
 
 def _cost_case(args):
-    q, w = args
-    robot = paper_robot()
+    q, w, preset = args
+    robot = preset_robot(preset)
     shape = solve_shape(robot, q, w, check_stability=False)
     t_measure, test = timed(lambda: elastic_stability(shape))
     shape.jacobi_test  # noqa: B018 - cached: the gradient timing below is the gradient alone
@@ -38,18 +39,20 @@ def _cost_case(args):
 
 
 def bench_stability(samples: int = 100, seed: int = 0, json_path: str | None = None,
-                    quiet: bool = False, workers: int = 1) -> dict:
+                    quiet: bool = False, workers: int = 1, preset: str = "paper") -> dict:
     """The stability measure (the conjugate-point count with its determinant), the measure
     with its q-gradient, the first-order set (J, C) and the Hessian set (J, C, dJ, dC) at the
     same solved shapes (the honest set of :mod:`ctrqp.bench.sets`: curved sections
     overlapping in at least 3/4, half loaded), each best of 3; medians and the medians of the
-    per-configuration ratios to the Hessian set."""
-    robot = paper_robot()
-    cases = [(c.q, c.wrench) for c in sets.honest_cases(robot, samples, seed)]
+    per-configuration ratios to the Hessian set. ``preset`` names the robot
+    (:data:`ctrqp.robot.PRESETS`)."""
+    robot = preset_robot(preset)
+    cases = [(c.q, c.wrench, preset) for c in sets.honest_cases(robot, samples, seed)]
     rows = np.array(run_cases(_cost_case, cases, workers, quiet, "bench stability"), dtype=float)
     measure, gradient, first, hessian = (rows[:, k] for k in range(4))
     result: dict[str, Any] = {
-        "samples": samples, "seed": seed, "unstable": int(np.count_nonzero(rows[:, 4])),
+        "samples": samples, "seed": seed, "preset": preset,
+        "unstable": int(np.count_nonzero(rows[:, 4])),
         "measure_ms": stats(measure * 1e3), "gradient_ms": stats(gradient * 1e3),
         "measure_and_gradient_ms": stats((measure + gradient) * 1e3),
         "first_order_set_ms": stats(first * 1e3), "hessian_set_ms": stats(hessian * 1e3),
@@ -57,7 +60,8 @@ def bench_stability(samples: int = 100, seed: int = 0, json_path: str | None = N
         "ratio_gradient_hessian": float(np.median(gradient / hessian)),
         "ratio_measure_and_gradient_hessian": float(np.median((measure + gradient) / hessian)),
     }
-    lines = [f"ctrqp bench stability: {samples} configurations (seed {seed}, half loaded, "
+    lines = [f"ctrqp bench stability: {samples} configurations of the {preset} robot (seed "
+             f"{seed}, half loaded, "
              f"{result['unstable']} unstable), single thread, best of 3",
              f"{'':34}{'median':>10}{'p10':>10}{'p90':>10}{'max':>10}"]
     for key, label in [("measure_ms", "stability measure (ms)"),

@@ -39,12 +39,12 @@ def _stats(values) -> dict:
             "n": int(arr.size)}
 
 
-def _setup(pkg, backends, suffix: str):
-    """Robot, tip task, stack and solvers of package ``pkg`` (this ctrqp or a baseline copy)
-    for the benchmark; solver names get ``suffix``."""
+def _setup(pkg, backends, suffix: str, preset: str):
+    """Robot ``preset``, tip task, stack and solvers of package ``pkg`` (this ctrqp or a
+    baseline copy) for the benchmark; solver names get ``suffix``."""
     tasks = importlib.import_module(f"{pkg.__name__}.tasks")
     solvers_mod = importlib.import_module(f"{pkg.__name__}.solvers")
-    robot = robot_of(pkg)
+    robot = robot_of(pkg, preset)
     tip = tasks.TipPosition(None)
     stack = [tip, tasks.JointLimits(robot),
              tasks.Manipulability("vmi", gain=2.0, adaptive=True, weighted=True)]
@@ -95,9 +95,10 @@ def _legacy_cases(robot, samples: int, rng):
 
 
 def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 0.5,
-               progress=None, legacy: bool = False,
-               baseline: str | None = None) -> dict:  # long: sets, warm-up, interleaved timing
-    """Time ``samples`` control steps of the paper robot for TSGP and each QP backend.
+               progress=None, legacy: bool = False, baseline: str | None = None,
+               preset: str = "paper") -> dict:  # long: sets, warm-up, interleaved timing
+    """Time ``samples`` control steps of the robot ``preset`` (default the paper's; see
+    :data:`ctrqp.robot.PRESETS`) for TSGP and each QP backend.
 
     The configurations are the honest set of :mod:`ctrqp.bench.sets` with exposed lengths
     30..150 mm (the stack has hard joint limits): the previous control step's shape is solved
@@ -121,7 +122,7 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
     if not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ValueError(f"samples must be a positive integer, got {samples!r}")
     names = list(qpsolvers.available_solvers if backends is None else backends)
-    setups = [_setup(pkg, names, "" if k == 0 else " (baseline)")
+    setups = [_setup(pkg, names, "" if k == 0 else " (baseline)", preset)
               for k, pkg in enumerate(codes(baseline))]
     robot = setups[0]["robot"]
     rng = np.random.default_rng(seed)
@@ -133,7 +134,9 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
     # warm-up: numba dispatch (chord and Newton paths), backend imports
     warm_up(baseline)
     for code in setups:
-        q0 = code["robot"].q_from(alpha=[0.0, 2.0, -1.0], gamma=[0.06, 0.05, 0.04])
+        n = code["robot"].n
+        q0 = code["robot"].q_from(alpha=[0.0, 2.0, -1.0, 0.5][:n],
+                                  gamma=[0.06, 0.05, 0.04, 0.04][:n])
         shape0 = code["robot"].solve(q0)
         code["tip"].set_target(shape0.tip_position + np.array([0.002, 0.0, 0.0]))
         for _, solver in code["solvers"]:
@@ -175,6 +178,7 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
     return {
         "samples": int(samples),
         "seed": int(seed),
+        "preset": preset,
         "dt": float(dt),
         "set": "legacy" if legacy else "honest",
         **sets.fractions(cases),

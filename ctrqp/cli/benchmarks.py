@@ -52,28 +52,29 @@ def bench_fk(args) -> int:
     """``ctrqp bench fk``: :func:`ctrqp.bench.fk`."""
     from ctrqp import bench
 
-    return _mechanics(args, bench.fk, "workers", "legacy", "baseline")
+    return _mechanics(args, bench.fk, "workers", "legacy", "baseline", "preset")
 
 
 def bench_hessian(args) -> int:
     """``ctrqp bench hessian``: :func:`ctrqp.bench.hessian`."""
     from ctrqp import bench
 
-    return _mechanics(args, bench.hessian, "workers", "subset", "legacy", "baseline")
+    return _mechanics(args, bench.hessian, "workers", "subset", "legacy", "baseline",
+                      "preset")
 
 
 def bench_accuracy(args) -> int:
     """``ctrqp bench accuracy``: :func:`ctrqp.bench.accuracy.accuracy`."""
     from ctrqp.bench import accuracy
 
-    return _mechanics(args, accuracy.accuracy, "workers", "baseline")
+    return _mechanics(args, accuracy.accuracy, "workers", "baseline", "preset")
 
 
 def bench_stability(args) -> int:
     """``ctrqp bench stability``: :func:`ctrqp.bench.stability.bench_stability`."""
     from ctrqp.bench import stability
 
-    return _mechanics(args, stability.bench_stability, "workers")
+    return _mechanics(args, stability.bench_stability, "workers", "preset")
 
 
 def bench_fuzz(args) -> int:
@@ -89,7 +90,7 @@ def bench_step(args) -> int:
     from ctrqp.bench.step import step_table
 
     _start(args)
-    kwargs = _given(args, "samples", "seed", "legacy", "baseline")
+    kwargs = _given(args, "samples", "seed", "legacy", "baseline", "preset")
     bar = None
     if progress(args):
         from tqdm.auto import tqdm
@@ -107,8 +108,9 @@ def bench_step(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    say(args, f"one control step (scenario-1 stack), {data['samples']} samples, seed "
-              f"{data['seed']}, median / p10 / p90 over samples:")
+    say(args, f"one control step (scenario-1 stack, {data['preset']} robot), "
+              f"{data['samples']} samples, seed {data['seed']}, median / p10 / p90 over "
+              "samples:")
     say(args, step_table(data))
     _write_json(args, data)
     return 0

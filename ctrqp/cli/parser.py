@@ -166,9 +166,12 @@ def _bench_mechanics(kinds) -> None:
         sp.add_argument("--baseline", metavar="MODULE", default=None,
                         help="an importable copy of an earlier ctrqp (e.g. ctrqp_base), timed "
                              "side by side on the same configurations")
-    _benchmark(kinds, "stability", "cost of the elastic stability measure and its gradient "
-               "against the Hessian set", benchmarks.bench_stability, samples=100,
-               what="random configurations (half loaded)", workers=ALONE)
+    sb = _benchmark(kinds, "stability", "cost of the elastic stability measure and its "
+                    "gradient against the Hessian set", benchmarks.bench_stability,
+                    samples=100, what="random configurations (half loaded)", workers=ALONE)
+    for sp in (fk, hs, st, ac, sb):
+        sp.add_argument("--preset", choices=tuple(PRESETS), default=None,
+                        help="the robot (default: the paper's three tubes)")
     fz = _benchmark(kinds, "fuzz", "cold solves of random loaded configurations: failures "
                     "with and without the fallback stages", benchmarks.bench_fuzz,
                     samples=2400, what="random loaded configurations", workers="1")
