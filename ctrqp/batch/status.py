@@ -1,23 +1,23 @@
 """Row status codes of a batch evaluation: every configuration of the input keeps its row,
 and a row that has no value says why.
 
-====  ==============  ======================================================================
-code  name            meaning
-====  ==============  ======================================================================
-0     ``ok``          an elastically stable equilibrium was found; every quantity is set
-1     ``unstable``    the only equilibrium the cold solve found is elastically unstable
-                      (:attr:`ctrqp.mechanics.Shape.stable` is false); every quantity is set
-2     ``branch``      the warm start from the neighbour (``start="warm"``) landed on another
-                      equilibrium than the cold solve; the row holds the cold solve's values
-3     ``no_equilibrium``  the solve failed (:class:`~ctrqp.errors.ConvergenceError`);
-                      ``residual`` is the best residual it reached, the quantities are NaN
-4     ``outside``     the configuration lies outside the joint space (``robot.check_q(q,
-                      strict=True)`` refuses it); nothing was solved, the quantities are NaN
-5     ``invalid``     the joint vector or the wrench of the row has NaN / inf entries
+====  ===================  ==================================================================
+code  name                 meaning
+====  ===================  ==================================================================
+0     ``ok``               an elastically stable equilibrium was found; every quantity is set
+1     ``unstable``         the only equilibrium the cold solve found is elastically unstable
+                           (:attr:`ctrqp.mechanics.Shape.stable` is false); every quantity is set
+2     ``branch``           the warm start from the neighbour (``start="warm"``) landed on another
+                           equilibrium than the cold solve; the row holds the cold solve's values
+3     ``no_equilibrium``   the solve failed (:class:`~ctrqp.errors.ConvergenceError`);
+                           ``residual`` is the best residual it reached, the quantities are NaN
+4     ``outside``          the configuration lies outside the joint space (``robot.check_q(q,
+                           strict=True)`` refuses it); nothing was solved, the quantities are NaN
+5     ``invalid``          the joint vector or the wrench of the row has NaN / inf entries
 6     ``quantity_failed``  the equilibrium was found but an index overflowed (the quantities
-                      that failed are NaN, the others set)
-7     ``not_run``     the run was interrupted before the row's chunk finished
-====  ==============  ======================================================================
+                           that failed are NaN, the others set)
+7     ``not_run``          the run was interrupted before the row's chunk finished
+====  ===================  ==================================================================
 
 ``converged`` is true exactly for the codes 0, 1, 2 and 6. A float quantity is NaN only in
 rows whose status says so (3, 4, 5, 7, and the failed quantity of 6).
