@@ -49,6 +49,7 @@ def _loops(scn, controller: str, loops: int, quiet: bool) -> dict:
                    index_sense=scn.index_sense,
                    compliance_direction=unit_direction(None, scn.wrench), keep_shapes=False)
     cfg = Configuration(scn.robot, scn.q0, scn.wrench)
+    rec.start_at(cfg)
     rss, stopped = [], None
     for k, target in enumerate(tqdm(path.points, desc=f"endurance {controller}",
                                     disable=quiet)):
