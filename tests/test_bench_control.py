@@ -53,3 +53,18 @@ def test_qp_backends_on_hard_problems():
         np.testing.assert_allclose(a["daqp"]["qdot"], a["quadprog"]["qdot"], rtol=1e-6,
                                    atol=1e-9)
     assert "daqp" in qp.table(result)
+
+
+def test_perturbed_cases_start_at_their_loaded_tip():
+    """The path of a case starts at the start tip under the case's own load, as the task
+    file's ``origin = "tip"`` says (the load is perturbed, so is that tip)."""
+    from ctrqp.scenario import load_scenario
+
+    base = load_scenario(scenarios.TASKS / "load.toml")
+    first_step = np.linalg.norm(base.trajectory.points[0] - base.tip0)  # 15 mm / 20 points
+    for tier in scenarios.TIERS:
+        for case in range(3):
+            scn, _ = scenarios._draw("load", tier, 0, case)
+            tip = scn.robot.solve(scn.q0, scn.wrench).tip_position
+            np.testing.assert_allclose(scn.tip0, tip, atol=1e-12)
+            assert np.linalg.norm(scn.trajectory.points[0] - tip) <= 1.5 * first_step + 1e-12

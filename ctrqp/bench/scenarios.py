@@ -82,13 +82,29 @@ def _obstacle(o, tip_old, tip_new, R, shift, size):
     return PointCloud(tip_new + (o.points - tip_old) @ R.T + shift)
 
 
+def _load(wrench: np.ndarray, rng: np.random.Generator, mild: bool) -> np.ndarray:
+    """The perturbed tip wrench: the force turned and rescaled (see the module notes); an
+    unloaded file stays unloaded (and draws nothing)."""
+    out = wrench.copy()
+    if np.any(out[:3]):
+        turn = _rotation(rng, np.deg2rad(30.0) if mild else None)
+        magnitude = (np.linalg.norm(out[:3]) * rng.uniform(0.5, 1.5) if mild
+                     else rng.uniform(0.0, 0.25))
+        out[:3] = magnitude * turn @ out[:3] / np.linalg.norm(out[:3])
+    return out
+
+
 def perturbed(scn: Scenario, rng: np.random.Generator, tier: str) -> Scenario | None:
     """A perturbed copy of ``scn`` (see the module notes), or ``None`` if the draw is not a
-    valid case."""
+    valid case. The path and the obstacles are placed relative to the start tip under the
+    case's own (perturbed) load, as the task file places them relative to its loaded tip."""
     mild = tier == "mild"
     try:
         q0 = _start(scn, rng, tier)
         shape = scn.robot.solve(q0, scn.wrench)
+        wrench = _load(scn.wrench, rng, mild)
+        if np.any(wrench != scn.wrench):
+            shape = scn.robot.solve(q0, wrench)
     except CtrqpError:
         return None
     tip0 = shape.tip_position
@@ -108,16 +124,6 @@ def perturbed(scn: Scenario, rng: np.random.Generator, tier: str) -> Scenario | 
                                    rng.uniform(0.8, 1.2) if mild else 1.0))
     if obstacles and clearance(shape, obstacles)[0] <= 0.0:
         return None
-    wrench = scn.wrench.copy()
-    if np.any(wrench[:3]):
-        turn = _rotation(rng, np.deg2rad(30.0) if mild else None)
-        magnitude = (np.linalg.norm(wrench[:3]) * rng.uniform(0.5, 1.5) if mild
-                     else rng.uniform(0.0, 0.25))
-        wrench[:3] = magnitude * turn @ wrench[:3] / np.linalg.norm(wrench[:3])
-        try:
-            tip0 = scn.robot.solve(q0, wrench).tip_position
-        except CtrqpError:
-            return None
     return dataclasses.replace(scn, q0=q0, trajectory=trajectory, obstacles=tuple(obstacles),
                                wrench=wrench, tip0=tip0)
 
