@@ -22,7 +22,10 @@ A drawn case is kept only if it is valid: the start has an equilibrium and lies 
 space, every target is within reach, the start backbone is clear of the obstacles (drawing
 again otherwise; the number of draws is reported). A case is *feasible* when some controller
 completes it with a max position error within :data:`FEASIBLE_ERROR`. The paper's metric per
-scenario (:data:`PAPER_METRIC`) decides who *wins* a case. Cases are drawn from
+scenario (:data:`PAPER_METRIC`) decides who *wins* a case. The goal fractions compare TSGP
+with RR on the feasible cases; ``index_at_least_rr_where_rr_tracks`` restricts the index
+comparison to the cases where RR itself stays within :data:`FEASIBLE_ERROR` (elsewhere RR's
+index is that of configurations off the path). Cases are drawn from
 ``numpy.random.default_rng((seed, scenario, case))``, so the benchmark is deterministic for a
 seed, whatever the number of worker processes.
 """
@@ -183,9 +186,13 @@ def _finite(x) -> bool:
     return x is not None and math.isfinite(x)
 
 
+def _tracks(run: dict) -> bool:
+    """Whether a run completed within :data:`FEASIBLE_ERROR` of its path."""
+    return run["completed"] and _finite(run["max_error"]) and run["max_error"] <= FEASIBLE_ERROR
+
+
 def _feasible(record: dict) -> bool:
-    return any(r["completed"] and _finite(r["max_error"]) and r["max_error"] <= FEASIBLE_ERROR
-               for r in record["controllers"].values())
+    return any(_tracks(r) for r in record["controllers"].values())
 
 
 def _winner(record: dict) -> str | None:
@@ -267,13 +274,16 @@ def _goals(name: str, feasible: list[dict]) -> dict:
                                     and x["max_error"] < 1e-3 for x in t) / n,
         "tsgp_index_at_least_rr": sum(_better_index(r, "tsgp", "rr") for r in feasible) / n,
     }
+    tracked = [r for r in feasible if _tracks(r["controllers"]["rr"])]
+    if tracked:  # the same, where RR's index is one of the path (RR within FEASIBLE_ERROR)
+        goals["tsgp_index_at_least_rr_where_rr_tracks"] = sum(
+            _better_index(r, "tsgp", "rr") for r in tracked) / len(tracked)
     if name == "obstacle":
         goals["tsgp_positive_clearance"] = sum(
             _finite(x["min_distance"]) and x["min_distance"] > 0 for x in t) / n
     if "qp-barrier" in feasible[0]["controllers"]:
         clear = [r for r in feasible if any(
-            c["completed"] and _finite(c["max_error"]) and c["max_error"] <= FEASIBLE_ERROR
-            and _finite(c["min_distance"]) and c["min_distance"] > 0
+            _tracks(c) and _finite(c["min_distance"]) and c["min_distance"] > 0
             for c in r["controllers"].values())]
         runs = [r["controllers"]["qp-barrier"] for r in clear]
         goals["qp_barrier_completed_on_clear_cases"] = (

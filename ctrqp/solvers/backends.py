@@ -20,8 +20,8 @@ import scipy.sparse as sp
 
 from ctrqp.errors import SolverNotAvailable
 
-__all__ = ["DEFAULT_SETTINGS", "PREFERRED_BACKENDS", "Attempt", "check_backend",
-           "default_backend", "known_backends", "polish", "solve_qp"]
+__all__ = ["DEFAULT_SETTINGS", "ELIMINATE", "PREFERRED_BACKENDS", "Attempt", "check_backend",
+           "default_backend", "eliminated", "known_backends", "polish", "solve_qp"]
 
 
 #: Backends in order of preference for ``QP()`` without a name (dense, exact active sets first).
@@ -55,6 +55,12 @@ DEFAULT_SETTINGS: dict[str, dict] = {
     "cvxopt": {"abstol": 1e-12, "reltol": 1e-12, "feastol": 1e-12},
     "scs": {"eps_abs": 1e-10, "eps_rel": 0.0},
 }
+
+#: Backends given the problem in the null space of its equality rows (:func:`eliminated`):
+#: OSQP's ADMM stalls at its iteration limit, at any tolerance, and Clarabel's interior point
+#: stops with InsufficientProgress, when the equality rows and the active bounds leave a thin
+#: feasible set (measured on ``ctrqp bench qp``); on the reduced problem both converge.
+ELIMINATE = {"osqp", "clarabel"}
 
 #: Backends that are given CSC matrices (they warn on, or convert, dense input).
 SPARSE = {"osqp", "clarabel", "scs", "qpalm", "piqp", "highs", "ecos", "gurobi", "mosek",
@@ -186,6 +192,46 @@ def _kkt(P, q, Aeq, beq, C, d, active) -> np.ndarray | None:
     return xp if keeps and holds and stationary and signs else None
 
 
+def eliminated(P, q, G, h, A, b, lb, ub) -> tuple[tuple, np.ndarray, np.ndarray]:
+    """The QP in the null space of its equality rows: with ``x = x0 + N z`` (``x0`` the
+    minimum-norm solution of ``A x = b``, ``N`` an orthonormal basis of ``ker A``, rank by
+    the SVD at ``max(shape) eps s_max``), ``min 1/2 z^T (N^T P N) z + (N^T (P x0 + q))^T z``
+    s.t. ``C N z <= d - C x0`` with the inequalities and bounds as rows ``C x <= d``.
+    Returns ``((Pz, qz, Gz, hz), x0, N)``; inconsistent equality rows leave ``x0`` off
+    ``A x = b``, which the feasibility check of the answer then refuses."""
+    Ad = np.asarray(A.todense() if sp.issparse(A) else A)
+    U, S, Vt = np.linalg.svd(Ad)
+    rank = int(np.count_nonzero(S > max(Ad.shape) * np.finfo(float).eps * S.max(initial=0.0)))
+    x0 = Vt[:rank].T @ ((U[:, :rank].T @ b) / S[:rank])
+    N = Vt[rank:].T
+    Pd = np.asarray(P.todense() if sp.issparse(P) else P)
+    C, d = _all_rows(G, h, lb, ub, Pd.shape[0])
+    reduced = (N.T @ Pd @ N, N.T @ (Pd @ x0 + q), C @ N, d - C @ x0)
+    return reduced, x0, N
+
+
+def _backend(name: str, settings: dict, P, q, G, h, A, b, lb, ub):
+    """One backend call (qpsolvers' solution; ``x`` in the original variables); problems of
+    the backends in :data:`ELIMINATE` with equality rows are solved in their null space."""
+    reduce = name in ELIMINATE and A is not None and A.shape[0] > 0
+    if reduce:
+        (P, q, G, h), x0, N = eliminated(P, q, G, h, A, b, lb, ub)
+        A = b = lb = ub = None
+        if G.shape[0] == 0:
+            G = h = None
+        if N.shape[1] == 0:  # the equality rows fix x: nothing left to optimise
+            return qpsolvers.Solution(qpsolvers.Problem(P, q), found=True, x=x0), x0
+    mat = sp.csc_matrix if name in SPARSE else np.asarray
+    problem = qpsolvers.Problem(mat(P), q, None if G is None else mat(G), h,
+                                None if A is None else mat(A), b, lb, ub)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sol = qpsolvers.solve_problem(problem, solver=name, **settings)
+    if sol.x is None or not reduce:
+        return sol, sol.x
+    return sol, x0 + N @ np.asarray(sol.x, dtype=np.float64).reshape(-1)
+
+
 def solve_qp(backends: Sequence[str], settings: dict[str, dict], P, q, G, h, A, b, lb, ub,
              feasibility_tol: float) -> tuple[np.ndarray | None, list[Attempt]]:
     """``min 1/2 x^T P x + q^T x`` s.t. ``A x = b``, ``G x <= h``, ``lb <= x <= ub`` with the
@@ -194,20 +240,15 @@ def solve_qp(backends: Sequence[str], settings: dict[str, dict], P, q, G, h, A, 
     attempts: list[Attempt] = []
     n = P.shape[0]
     for name in backends:
-        mat = sp.csc_matrix if name in SPARSE else np.asarray
-        problem = qpsolvers.Problem(mat(P), q, None if G is None else mat(G), h,
-                                    None if A is None else mat(A), b, lb, ub)
         t0 = time.perf_counter()
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                sol = qpsolvers.solve_problem(problem, solver=name, **settings.get(name, {}))
+            sol, x = _backend(name, settings.get(name, {}), P, q, G, h, A, b, lb, ub)
         except Exception as exc:  # a backend's own error: the next one tries
             attempts.append(Attempt(name, f"raised {type(exc).__name__}: {exc}",
                                     time.perf_counter() - t0))
             continue
         wall = time.perf_counter() - t0
-        x = None if sol.x is None else np.asarray(sol.x, dtype=np.float64).reshape(-1)
+        x = None if x is None else np.asarray(x, dtype=np.float64).reshape(-1)
         if x is None or x.shape != (n,) or not np.all(np.isfinite(x)):
             attempts.append(Attempt(name, f"no solution ({_status(sol)})", wall))
             continue
