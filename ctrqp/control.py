@@ -93,6 +93,10 @@ KINK_OVERSHOOT = 1e-6
 """How far past a kink (m, along its normal) a step split there ends, so that the re-plan
 uses the one-sided Jacobians of the far side."""
 
+KINK_NEAR = 1e-5
+"""Distance (m, of ``|K q + e|``) within which a kink counts as met at the same point as the
+one just crossed (:func:`_past_kink`)."""
+
 
 @dataclass(frozen=True)
 class Step:
@@ -160,7 +164,7 @@ def control_step(cfg: Configuration, stack: Sequence[Task], solver: Solver, dt: 
     kinks = cfg.robot.kinks
     crossing = kinks.first_crossing(cfg.q, qdot * dt)
     if splits == 0:  # no re-plan left: stop at a kink rather than cross it unchecked
-        t = 1.0 if crossing is None else crossing[0]
+        t = 1.0 if crossing is None or crossing[0] == 0.0 else crossing[0]
         last = cfg.integrate(qdot, t * dt)
         if not _admitted(stack, last):  # a step a task refuses is not taken
             return Step(cfg, out, 0.0 * qdot, tau)
@@ -195,11 +199,16 @@ def _admitted(stack: Sequence[Task], cfg: Configuration) -> bool:
 
 def _past_kink(cfg: Configuration, stack: Sequence[Task], solver: Solver, dt: float, k: int,
                splits: int) -> Step:
-    """The rest of an iteration from just past kink ``k``: re-planned there, on the kink
-    (:class:`OnKink`) where the plan from this side points back across it."""
-    back = cfg.robot.kinks.first_crossing(cfg.q, _step(cfg, stack, solver, dt)[1] * dt)
-    slide = OnKink(cfg.robot, k)
-    if back is not None and back[1] == k and all(x.name != slide.name for x in stack):
+    """The rest of an iteration from just past kink ``k``: re-planned there, on a kink
+    (:class:`OnKink`) where the plan from this side points back across ``k``, or across
+    another kink within :data:`KINK_NEAR` (where two kinks meet, the plans from either side
+    of one point across the other: the step then slides along both)."""
+    kinks = cfg.robot.kinks
+    back = kinks.first_crossing(cfg.q, _step(cfg, stack, solver, dt)[1] * dt)
+    if back is None or not (back[1] == k or abs(kinks.values(cfg.q)[back[1]]) <= KINK_NEAR):
+        return control_step(cfg, stack, solver, dt, splits=splits)
+    slide = OnKink(cfg.robot, back[1])
+    if all(x.name != slide.name for x in stack):
         try:
             return control_step(cfg, [*stack, slide], solver, dt, splits=splits)
         except NoSolutionFound:  # no room for the extra row: re-plan without it
