@@ -22,30 +22,38 @@ from ctrqp.errors import ConfigurationError, RobotDefinitionError
 
 __all__ = ["joint_limit_weights", "joint_limit_weights_derivative"]
 
+_EPS8 = 8.0 * float(np.finfo(np.float64).eps)
 
-def _exposed_and_limits(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Validated ``q``, exposed lengths and finite limits; raises on a gamma at/over a limit."""
-    arr = robot.check_q(q)
-    gamma = robot.exposed_lengths(arr, check=False)
+_LAST: list[tuple] = []
+"""The last evaluation ``(robot, (shape, bytes) of q, (w, slope))``: the tasks of a stack and
+the recorded indices at one ``q`` share it."""
+
+
+def _exposed_and_limits(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exposed lengths and finite limits of a valid ``q``; raises on a gamma at/over a limit."""
+    gamma = robot.exposed_lengths(robot.check_q(q), check=False)
     lo, hi = robot.gamma_limits
-    lo = np.asarray(lo, dtype=np.float64)
-    hi = np.asarray(hi, dtype=np.float64)
-    for i in range(robot.n):
-        if not (np.isfinite(lo[i]) and np.isfinite(hi[i])):
-            raise RobotDefinitionError(
-                f"tube {i + 1} has joint limits [{lo[i]:.6g}, {hi[i]:.6g}] m: the adaptive "
-                "joint-limit weight (Section IV-A) needs finite gamma_min and gamma_max")
-        if not lo[i] < gamma[i] < hi[i]:
-            raise ConfigurationError(
-                f"tube {i + 1}: exposed length gamma_{i + 1} = {gamma[i]:.9g} m is not strictly "
-                f"inside its limits ({lo[i]:.6g}, {hi[i]:.6g}) m; the joint-limit weight w_"
-                f"{i + 1} is infinite there")
-    return arr, gamma, lo, hi
+    if not np.all(np.isfinite(lo) & np.isfinite(hi) & (lo < gamma) & (gamma < hi)):
+        for i in range(robot.n):
+            if not (np.isfinite(lo[i]) and np.isfinite(hi[i])):
+                raise RobotDefinitionError(
+                    f"tube {i + 1} has joint limits [{lo[i]:.6g}, {hi[i]:.6g}] m: the adaptive "
+                    "joint-limit weight (Section IV-A) needs finite gamma_min and gamma_max")
+            if not lo[i] < gamma[i] < hi[i]:
+                raise ConfigurationError(
+                    f"tube {i + 1}: exposed length gamma_{i + 1} = {gamma[i]:.9g} m is not "
+                    f"strictly inside its limits ({lo[i]:.6g}, {hi[i]:.6g}) m; the joint-limit "
+                    f"weight w_{i + 1} is infinite there")
+    return gamma, lo, hi
 
 
-def _weights_and_slopes(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(q, w, dw/dgamma)`` for the n tubes, all finite (raises otherwise)."""
-    arr, g, lo, hi = _exposed_and_limits(robot, q)
+def _weights_and_slopes(robot, q) -> tuple[np.ndarray, np.ndarray]:
+    """``(w, dw/dgamma)`` for the n tubes, all finite (raises otherwise); see :data:`_LAST`."""
+    arr = np.asarray(q, dtype=np.float64)
+    key = (arr.shape, arr.tobytes())
+    if _LAST and _LAST[0][0] is robot and _LAST[0][1] == key:
+        return _LAST[0][2]
+    g, lo, hi = _exposed_and_limits(robot, q)
     with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
         a = hi - g  # distance to the upper limit (> 0)
         b = g - lo  # distance to the lower limit (> 0)
@@ -57,14 +65,15 @@ def _weights_and_slopes(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         fprime = k * inv * (1.0 + 4.0 * d * d / (a * b))
         w = 1.0 + np.abs(f)
         # the kink of |f| at g = g_bar: slope 0 there (to rounding of g_bar itself)
-        at_kink = np.abs(d) <= 8.0 * np.finfo(np.float64).eps * np.maximum(np.abs(lo), np.abs(hi))
+        at_kink = np.abs(d) <= _EPS8 * np.maximum(np.abs(lo), np.abs(hi))
         slope = np.where(at_kink, 0.0, np.sign(d) * fprime)
-    for i in range(robot.n):
-        if not (np.isfinite(w[i]) and np.isfinite(slope[i])):
-            raise ConfigurationError(
-                f"tube {i + 1}: exposed length gamma_{i + 1} = {g[i]:.17g} m is numerically at "
-                f"its limits ({lo[i]:.6g}, {hi[i]:.6g}) m: the joint-limit weight overflows")
-    return arr, w, slope
+    if not np.all(np.isfinite(w) & np.isfinite(slope)):
+        i = int(np.flatnonzero(~(np.isfinite(w) & np.isfinite(slope)))[0])
+        raise ConfigurationError(
+            f"tube {i + 1}: exposed length gamma_{i + 1} = {g[i]:.17g} m is numerically at "
+            f"its limits ({lo[i]:.6g}, {hi[i]:.6g}) m: the joint-limit weight overflows")
+    _LAST[:] = [(robot, key, (w, slope))]
+    return w, slope
 
 
 def joint_limit_weights(robot, q: ArrayLike) -> np.ndarray:
@@ -76,7 +85,7 @@ def joint_limit_weights(robot, q: ArrayLike) -> np.ndarray:
     would be infinite), and :class:`RobotDefinitionError` for a tube without finite limits.
     The result is always finite and ``>= 1``.
     """
-    _, w, _ = _weights_and_slopes(robot, q)
+    w, _ = _weights_and_slopes(robot, q)
     diag = np.ones(robot.dof)
     diag[1::2] = w
     return diag
@@ -93,7 +102,7 @@ def joint_limit_weights_derivative(robot, q: ArrayLike) -> np.ndarray:
     of its two one-sided values.
     Raises like :func:`joint_limit_weights`.
     """
-    _, _, slope = _weights_and_slopes(robot, q)
+    _, slope = _weights_and_slopes(robot, q)
     n = robot.n
     dW = np.zeros((robot.dof, robot.dof))
     for i in range(n):

@@ -112,36 +112,35 @@ def _scale_interval(C: np.ndarray, d: np.ndarray, u: np.ndarray, v: np.ndarray
                     ) -> tuple[float, float]:
     """``[lo, hi]`` of the scales ``s`` in ``[0, 1]`` with ``C (u + s v) <= d`` (empty when
     ``lo > hi``)."""
-    lo, hi = 0.0, 1.0
     cu, cv = C @ u, C @ v
     room = d - cu + TOLERANCE * (1.0 + np.abs(d))
-    for k in range(len(d)):
-        if cv[k] > 0.0:
-            hi = min(hi, room[k] / cv[k])
-        elif cv[k] < 0.0:
-            lo = max(lo, room[k] / cv[k])
-        elif room[k] < 0.0:
-            return 1.0, 0.0
+    if np.any(room[cv == 0.0] < 0.0):
+        return 1.0, 0.0
+    up, down = cv > 0.0, cv < 0.0
+    hi = min(1.0, float(np.min(room[up] / cv[up]))) if up.any() else 1.0
+    lo = max(0.0, float(np.max(room[down] / cv[down]))) if down.any() else 0.0
     return lo, hi
 
 
 def saturate(problem: TaskProblem, bounds: Rows, Winv: np.ndarray, rcond: float) -> Saturated:
     """The primary level of the module notes."""
     A, b, n = problem.A, problem.b, problem.n
-    m = A.shape[0]
+    zeros = np.zeros(max(A.shape[0], len(bounds.d)))
     active: list[int] = []
     base_rank = -1
     best: Saturated | None = None
+    is_free = np.ones(len(bounds.d), dtype=bool)
     for _ in range(len(bounds.d) + 1):
-        M = np.vstack([A, bounds.C[active]])
+        M = np.concatenate((A, bounds.C[active]))
         pinv, rank = _pinv(Winv, M, rcond)
         if base_rank < 0:
             base_rank = rank
         elif rank < base_rank + len(active):  # the new row depends on the others: stop
             break
-        u = pinv @ np.r_[np.zeros(m), bounds.d[active]]
-        v = pinv @ np.r_[b, np.zeros(len(active))]
-        free = np.setdiff1d(np.arange(len(bounds.d)), active)
+        u = pinv @ np.concatenate((zeros[:A.shape[0]], bounds.d[active]))
+        v = pinv @ np.concatenate((b, zeros[:len(active)]))
+        is_free[active] = False
+        free = np.flatnonzero(is_free)
         lo, hi = _scale_interval(bounds.C[free], bounds.d[free], u, v)
         if lo <= hi and (best is None or hi > best.scale):
             best = Saturated(u + hi * v, hi, tuple(active), pinv, M)

@@ -9,27 +9,9 @@ import numpy as np
 from ctrqp.description import JOINT_MARGIN, RobotDescription
 from ctrqp.errors import ConfigurationError, TaskDefinitionError
 from ctrqp.tasks.base import Inequality, Task, check_dt, check_gain, check_positive
+from ctrqp.weights import joint_limit_weights
 
-__all__ = ["JointLimits", "limit_weights"]
-
-_LAST: dict[str, tuple] = {}
-
-
-def limit_weights(robot, q, *, derivative: bool = False) -> np.ndarray:
-    """:func:`ctrqp.weights.joint_limit_weights` (or, with ``derivative``,
-    :func:`~ctrqp.weights.joint_limit_weights_derivative`) with a one-entry cache, so that
-    the tasks of one stack evaluated at the same ``q`` share it. Returns a fresh copy."""
-    from ctrqp import weights
-
-    key = "dw" if derivative else "w"
-    q = np.asarray(q, dtype=np.float64)
-    tag = (id(robot), q.tobytes())
-    hit = _LAST.get(key)
-    if hit is None or hit[0] != tag or hit[1] is not robot:
-        fn = weights.joint_limit_weights_derivative if derivative else weights.joint_limit_weights
-        hit = (tag, robot, fn(robot, q))
-        _LAST[key] = hit
-    return hit[2].copy()
+__all__ = ["JointLimits"]
 
 
 class JointLimits(Task):
@@ -95,7 +77,7 @@ class JointLimits(Task):
     def weight(self, kin) -> np.ndarray | None:
         if not self.adaptive:
             return None
-        return np.diag(limit_weights(self.robot, self._check(kin)))
+        return np.diag(joint_limit_weights(self.robot, self._check(kin)))
 
     def inequality(self, kin, dt) -> Inequality | None:
         if not self.hard:

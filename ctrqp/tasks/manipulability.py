@@ -17,8 +17,8 @@ from numpy.typing import ArrayLike
 from ctrqp import manipulability as mi
 from ctrqp.errors import ConfigurationError, TaskDefinitionError
 from ctrqp.tasks.base import AdaptiveGain, Objective, Task, check_vector
-from ctrqp.tasks.joint_limits import limit_weights
 from ctrqp.tasks.obstacle import ObstacleAvoidance
+from ctrqp.weights import joint_limit_weights, joint_limit_weights_derivative
 
 __all__ = ["Manipulability", "adaptive_gain"]
 
@@ -176,9 +176,9 @@ class Manipulability(Task):
             J, dJ = (kin.Jp, kin.dJp) if position else (kin.J, kin.dJ)
             if not self.weighted:
                 return mi.vmi(J, dJ)
-            w = limit_weights(kin.robot, kin.q)
-            dw = limit_weights(kin.robot, kin.q, derivative=True) if self.weight_derivative \
-                else None
+            w = joint_limit_weights(kin.robot, kin.q)
+            dw = (joint_limit_weights_derivative(kin.robot, kin.q) if self.weight_derivative
+                  else None)
             return mi.vmi(J, dJ, w=w, dw=dw)
         if self.kind == "oriented_vmi":
             J, dJ = (kin.Jp, kin.dJp) if position else (kin.J, kin.dJ)
