@@ -123,7 +123,7 @@ def _covers(have: np.ndarray, wanted: list[float]) -> bool:
 
 def _checked_vector(value, size: int, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (size,) or not np.all(np.isfinite(arr)):
+    if arr.shape != (size,) or not np.isfinite(arr).all():
         raise ConfigurationError(f"{name} must be {size} finite numbers, got {value!r}")
     return arr
 

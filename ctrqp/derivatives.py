@@ -95,10 +95,10 @@ def check_points(shape: Shape, points: Sequence[float] | None) -> np.ndarray:
     arr = np.atleast_1d(np.asarray(points, dtype=np.float64))
     if arr.ndim != 1:
         raise ConfigurationError(f"points must be a 1-D list of arc lengths, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ConfigurationError(f"points must be finite, got {arr}")
     tip = shape.length
-    if np.any(arr < 0.0) or np.any(arr > tip * (1 + 1e-12)):
+    if (arr < 0.0).any() or (arr > tip * (1 + 1e-12)).any():
         raise ConfigurationError(
             f"body points must lie on the backbone [0, {tip:.6g}] m, got {arr}")
     return np.minimum(arr, tip)

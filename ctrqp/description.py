@@ -258,23 +258,13 @@ class RobotDescription:
             raise ConfigurationError(
                 f"q must have {self.dof} entries [alpha_1, beta_1, ..., alpha_n, beta_n], got "
                 f"shape {arr.shape}")
-        if not np.all(np.isfinite(arr)):
+        if not np.isfinite(arr).all():
             bad = [k for k in range(self.dof) if not np.isfinite(arr[k])]
             raise ConfigurationError(f"q has non-finite entries at indices {bad}: {arr}")
         betas = arr[1::2]
-        for i, beta in enumerate(betas, start=1):
-            if beta > 0.0:
-                raise ConfigurationError(
-                    f"beta_{i} = {beta:.6g} m > 0: a tube base cannot pass the constraint plane")
-        ends = betas + self.lengths
-        if ends[-1] <= 0.0:
-            raise ConfigurationError(
-                f"tube {self.n} ends at s = {ends[-1]:.6g} m <= 0: nothing is exposed")
-        for i in range(self.n - 1):
-            if ends[i] < ends[i + 1] - ENDS_TOLERANCE:
-                raise ConfigurationError(
-                    f"tube ends out of order: tube {i + 1} ends at {ends[i]:.6g} m before "
-                    f"tube {i + 2} at {ends[i + 1]:.6g} m (inner tubes must extend further)")
+        ends = betas + self.tube_table[:, 4]
+        if (betas > 0.0).any() or ends[-1] <= 0.0 or (ends[:-1] < ends[1:] - ENDS_TOLERANCE).any():
+            _refuse_ends(betas, ends)
         if strict:
             self._check_limits(arr)
         return arr
@@ -307,7 +297,7 @@ class RobotDescription:
         if alpha.shape != (self.n,) or gamma.shape != (self.n,):
             raise ConfigurationError(
                 f"alpha and gamma need {self.n} entries each, got {alpha.shape} and {gamma.shape}")
-        if not (np.all(np.isfinite(alpha)) and np.all(np.isfinite(gamma))):
+        if not (np.isfinite(alpha).all() and np.isfinite(gamma).all()):
             raise ConfigurationError(f"alpha and gamma must be finite, got {alpha}, {gamma}")
         if np.any(gamma < 0.0) or gamma[-1] <= 0.0:
             raise ConfigurationError(
@@ -337,6 +327,22 @@ class RobotDescription:
             if np.all(ends <= self.lengths):
                 return self.q_from(rng.uniform(*alpha_range, size=self.n), gamma)
         raise ConfigurationError("could not sample exposed lengths that fit the tube lengths")
+
+
+def _refuse_ends(betas: np.ndarray, ends: np.ndarray) -> None:
+    """Raise for the first base past the constraint plane or tube end out of order."""
+    for i, beta in enumerate(betas, start=1):
+        if beta > 0.0:
+            raise ConfigurationError(
+                f"beta_{i} = {beta:.6g} m > 0: a tube base cannot pass the constraint plane")
+    if ends[-1] <= 0.0:
+        raise ConfigurationError(
+            f"tube {len(ends)} ends at s = {ends[-1]:.6g} m <= 0: nothing is exposed")
+    for i in range(len(ends) - 1):
+        if ends[i] < ends[i + 1] - ENDS_TOLERANCE:
+            raise ConfigurationError(
+                f"tube ends out of order: tube {i + 1} ends at {ends[i]:.6g} m before "
+                f"tube {i + 2} at {ends[i + 1]:.6g} m (inner tubes must extend further)")
 
 
 def _check_box(gamma: np.ndarray, lo: np.ndarray, hi: np.ndarray, what: str) -> None:

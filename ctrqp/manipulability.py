@@ -82,7 +82,7 @@ def _matrix(M: ArrayLike, name: str) -> np.ndarray:
             f"{name} is {arr.shape[0]} x {arr.shape[1]}: with more rows than columns "
             f"{name} {name}^T is singular for every q and the index is identically 0; pass a "
             "row selection with at most as many rows as columns")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ConfigurationError(f"{name} has non-finite entries: {arr}")
     return arr
 
@@ -96,7 +96,7 @@ def _derivative(dM: ArrayLike, shape: tuple[int, int], name: str) -> np.ndarray:
         raise ConfigurationError(
             f"{name} must have shape {shape} + (N,) with the derivative variable last (like "
             f"dJ[:, :, k] = dJ/dq_k), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ConfigurationError(f"{name} has non-finite entries")
     return arr
 
@@ -109,7 +109,7 @@ def _direction(rho: ArrayLike, m: int, name: str) -> np.ndarray:
     if arr.shape != (m,):
         raise ConfigurationError(
             f"{name} must be a vector of {m} entries (one per matrix row), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ConfigurationError(f"{name} has non-finite entries: {arr}")
     norm = float(np.linalg.norm(arr))
     if not norm > 0.0:
@@ -165,7 +165,7 @@ def _volume(M: np.ndarray, dM: np.ndarray | None, rtol: float, what: str) -> Ind
             return IndexValue(value, None)
         K = (U * _others_product(s)) @ Vt  # d mu / d M
         grad = np.einsum("ab,abk->k", K, dM)
-    if not np.all(np.isfinite(grad)):
+    if not np.isfinite(grad).all():
         raise ConfigurationError(f"the gradient of {what} overflows: rescale the matrix")
     return IndexValue(value, grad)
 
@@ -227,7 +227,7 @@ def vmi(J: ArrayLike, dJ: ArrayLike | None = None, *, w: ArrayLike | None = None
         raise ConfigurationError(
             f"w must be the diagonal of W, a vector of {n} entries (one per column of J), got "
             f"shape {w.shape}")
-    if not np.all(np.isfinite(w)) or not np.all(w > 0.0):
+    if not np.isfinite(w).all() or not (w > 0.0).all():
         raise ConfigurationError(f"w must be finite and > 0 (W positive definite), got {w}")
     root = np.sqrt(w)
     Jw = J / root
@@ -243,7 +243,7 @@ def vmi(J: ArrayLike, dJ: ArrayLike | None = None, *, w: ArrayLike | None = None
                 raise ConfigurationError(
                     f"dw must have shape {(n, dJ.shape[2])} (dw[i, k] = dW_ii/dq_k, matching "
                     f"dJ), got {dw.shape}")
-            if not np.all(np.isfinite(dw)):
+            if not np.isfinite(dw).all():
                 raise ConfigurationError("dw has non-finite entries")
             # d(W^-1/2)_ii / dq_k = -1/2 w_i^-3/2 dw[i, k]
             dJw = dJw - 0.5 * J[:, :, None] * (dw / (w * root)[:, None])[None, :, :]
@@ -318,7 +318,7 @@ def body_vmi(Js: Sequence[ArrayLike] | np.ndarray, rhos: Sequence[ArrayLike] | n
         raise ConfigurationError(f"c must be a real vector: {exc}") from None
     if c.shape != (p,):
         raise ConfigurationError(f"c must have one weight per point ({p}), got shape {c.shape}")
-    if not np.all(np.isfinite(c)) or np.any(c < 0.0):
+    if not np.isfinite(c).all() or np.any(c < 0.0):
         raise ConfigurationError(f"the weights c must be finite and >= 0, got {c}")
     for name, seq in (("rhos", rhos), ("dJs", dJs)):
         if seq is None:

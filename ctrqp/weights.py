@@ -33,7 +33,7 @@ def _exposed_and_limits(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exposed lengths and finite limits of a valid ``q``; raises on a gamma at/over a limit."""
     gamma = robot.exposed_lengths(robot.check_q(q), check=False)
     lo, hi = robot.gamma_limits
-    if not np.all(np.isfinite(lo) & np.isfinite(hi) & (lo < gamma) & (gamma < hi)):
+    if not (np.isfinite(lo) & np.isfinite(hi) & (lo < gamma) & (gamma < hi)).all():
         for i in range(robot.n):
             if not (np.isfinite(lo[i]) and np.isfinite(hi[i])):
                 raise RobotDefinitionError(
@@ -67,7 +67,7 @@ def _weights_and_slopes(robot, q) -> tuple[np.ndarray, np.ndarray]:
         # the kink of |f| at g = g_bar: slope 0 there (to rounding of g_bar itself)
         at_kink = np.abs(d) <= _EPS8 * np.maximum(np.abs(lo), np.abs(hi))
         slope = np.where(at_kink, 0.0, np.sign(d) * fprime)
-    if not np.all(np.isfinite(w) & np.isfinite(slope)):
+    if not (np.isfinite(w) & np.isfinite(slope)).all():
         i = int(np.flatnonzero(~(np.isfinite(w) & np.isfinite(slope)))[0])
         raise ConfigurationError(
             f"tube {i + 1}: exposed length gamma_{i + 1} = {g[i]:.17g} m is numerically at "

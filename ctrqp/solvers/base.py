@@ -72,7 +72,7 @@ class Solver:
         self._check_rows(problem)
         qdot, alphas, backend_time, info = self._solve(problem)
         qdot = np.asarray(qdot, dtype=np.float64)
-        if qdot.shape != (problem.n,) or not np.all(np.isfinite(qdot)):
+        if qdot.shape != (problem.n,) or not np.isfinite(qdot).all():
             raise NoSolutionFound(f"{self.name} produced a non-finite joint velocity {qdot}",
                                   problem=problem.as_dict())
         active = problem.eq_names + self._active_inequalities(problem, qdot)
@@ -86,8 +86,7 @@ class Solver:
 
     def _check_rows(self, problem: TaskProblem) -> None:
         """Refuse soft rows or priority levels the solver cannot honour, naming who can."""
-        soft = problem.row_cost is not None and bool(np.any(problem.row_cost))
-        levels = problem.row_level is not None and np.unique(problem.row_level).size > 1
+        soft, levels = problem.has_soft_rows, problem.has_levels
         if (soft and not self.soft_rows) or (levels and not self.priorities):
             what = "soft rows" if soft and not self.soft_rows else "several priority levels"
             raise TaskDefinitionError(

@@ -15,6 +15,7 @@ contract, or rows of the wrong shape, :class:`~ctrqp.errors.TaskDefinitionError`
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -59,10 +60,20 @@ class TaskProblem:
     """Per equality row: the task's ``priority`` (0 is the highest)."""
 
     @property
+    def has_soft_rows(self) -> bool:
+        """Whether some equality row is soft."""
+        return self.row_cost is not None and bool(self.row_cost.any())
+
+    @property
+    def has_levels(self) -> bool:
+        """Whether the equality rows belong to several priority levels."""
+        level = self.row_level
+        return level is not None and level.size > 1 and bool((level != level[0]).any())
+
+    @property
     def plain(self) -> bool:
         """Whether every equality row is hard and of one level (the paper's problem)."""
-        return (self.row_cost is None or not np.any(self.row_cost)) and (
-            self.row_level is None or np.unique(self.row_level).size <= 1)
+        return not (self.has_soft_rows or self.has_levels)
 
     @property
     def has_inequalities(self) -> bool:
@@ -115,12 +126,13 @@ class TaskProblem:
 
 def _finite(arr, what: str, partial: dict) -> None:
     # a finite sum proves every entry finite; only an inf/NaN sum needs the full check
-    if arr is not None and not np.isfinite(arr.sum()) and not np.all(np.isfinite(arr)):
+    if arr is not None and not np.isfinite(arr.sum()) and not np.isfinite(arr).all():
         raise NoSolutionFound(f"{what} has non-finite entries: {arr}", problem=partial)
 
 
-def _qualified(names: Sequence[str], task: str) -> list[str]:
-    return [nm if nm.startswith(f"{task}:") else f"{task}:{nm}" for nm in names]
+@functools.lru_cache(maxsize=256)
+def _qualified(names: tuple[str, ...], task: str) -> tuple[str, ...]:
+    return tuple(nm if nm.startswith(f"{task}:") else f"{task}:{nm}" for nm in names)
 
 
 class _Assembly:
@@ -186,7 +198,7 @@ class _Assembly:
                     f"task {name!r}: inequality rows have {iq.G.shape[1]} columns for "
                     f"{self.n} joints")
             _finite(iq.G, f"task {name!r}: inequality matrix G", self.partial)
-            if np.any(np.isnan(iq.h)):
+            if np.isnan(iq.h).any():
                 raise NoSolutionFound(f"task {name!r}: inequality bound h is NaN",
                                       problem=self.partial)
             self.G.append(iq.G)
@@ -200,7 +212,7 @@ class _Assembly:
         if arr.shape != (self.n,):
             raise TaskDefinitionError(
                 f"task {name!r}: {key} must have {self.n} entries, got {arr.shape}")
-        if np.any(np.isnan(arr)):
+        if np.isnan(arr).any():
             raise NoSolutionFound(f"task {name!r}: bound {key} is NaN", problem=self.partial)
         lower = key == "lb"
         current = getattr(self, key)
@@ -233,7 +245,7 @@ def _factor_weight(problem: TaskProblem) -> TaskProblem:
     W = problem.W
     d = np.diagonal(W)
     if np.count_nonzero(W) == np.count_nonzero(d):  # diagonal: the common case
-        if not np.all(d > 0.0):
+        if not (d > 0.0).all():
             raise NoSolutionFound(f"the joint weight W is not positive definite (diagonal "
                                   f"{d})", problem=problem.as_dict())
         problem.W_cholesky = np.diag(np.sqrt(d))
@@ -273,5 +285,5 @@ def build_problem(kin: Kinematics, stack: Sequence[Task], dt: float) -> TaskProb
     robot = getattr(kin, "robot", None)  # synthetic kinematics may have no robot
     if isinstance(robot, RobotDescription) and robot.dof == problem.n:
         G, h = robot.joint_space.step_rows(q, dt)
-        problem.joint_rows = (G, h, tuple(f"joint_space:{nm}" for nm in robot.joint_space.names))
+        problem.joint_rows = (G, h, _qualified(robot.joint_space.names, "joint_space"))
     return _factor_weight(problem)

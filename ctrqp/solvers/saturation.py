@@ -85,7 +85,7 @@ def _pinv(Winv: np.ndarray, M: np.ndarray, rcond: float) -> tuple[np.ndarray, in
     K = M @ WM
     ev, V = np.linalg.eigh(0.5 * (K + K.T))
     keep = ev > rcond * max(ev[-1], 0.0)
-    if not np.any(keep):
+    if not keep.any():
         return np.zeros_like(WM), 0
     Vk = V[:, keep]
     return WM @ (Vk / ev[keep]) @ Vk.T, int(np.count_nonzero(keep))
@@ -114,7 +114,7 @@ def _scale_interval(C: np.ndarray, d: np.ndarray, u: np.ndarray, v: np.ndarray
     ``lo > hi``)."""
     cu, cv = C @ u, C @ v
     room = d - cu + TOLERANCE * (1.0 + np.abs(d))
-    if np.any(room[cv == 0.0] < 0.0):
+    if (room[cv == 0.0] < 0.0).any():
         return 1.0, 0.0
     up, down = cv > 0.0, cv < 0.0
     hi = min(1.0, float(np.min(room[up] / cv[up]))) if up.any() else 1.0

@@ -332,7 +332,7 @@ def check_vector(value, name: str, size: int, *, unit: bool = False) -> np.ndarr
     arr = _float_array(value, name)
     if arr.shape != (size,):
         raise TaskDefinitionError(f"{name} must have {size} entries, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise TaskDefinitionError(f"{name} must be finite, got {arr}")
     if unit:
         norm = float(np.linalg.norm(arr))
