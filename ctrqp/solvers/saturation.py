@@ -112,13 +112,15 @@ def _scale_interval(C: np.ndarray, d: np.ndarray, u: np.ndarray, v: np.ndarray
                     ) -> tuple[float, float]:
     """``[lo, hi]`` of the scales ``s`` in ``[0, 1]`` with ``C (u + s v) <= d`` (empty when
     ``lo > hi``)."""
-    cu, cv = C @ u, C @ v
-    room = d - cu + TOLERANCE * (1.0 + np.abs(d))
-    if (room[cv == 0.0] < 0.0).any():
-        return 1.0, 0.0
-    up, down = cv > 0.0, cv < 0.0
-    hi = min(1.0, float(np.min(room[up] / cv[up]))) if up.any() else 1.0
-    lo = max(0.0, float(np.max(room[down] / cv[down]))) if down.any() else 0.0
+    lo, hi = 0.0, 1.0
+    room = d - C @ u + TOLERANCE * (1.0 + np.abs(d))
+    for r, c in zip(room.tolist(), (C @ v).tolist(), strict=True):  # a few rows: plain floats
+        if c > 0.0:
+            hi = min(hi, r / c)
+        elif c < 0.0:
+            lo = max(lo, r / c)
+        elif r < 0.0:
+            return 1.0, 0.0
     return lo, hi
 
 
