@@ -85,10 +85,12 @@ def _pinv(Winv: np.ndarray, M: np.ndarray, rcond: float) -> tuple[np.ndarray, in
     K = M @ WM
     ev, V = np.linalg.eigh(0.5 * (K + K.T))
     keep = ev > rcond * max(ev[-1], 0.0)
-    if not keep.any():
+    rank = int(np.count_nonzero(keep))
+    if rank == 0:
         return np.zeros_like(WM), 0
-    Vk = V[:, keep]
-    return WM @ (Vk / ev[keep]) @ Vk.T, int(np.count_nonzero(keep))
+    if rank < len(ev):
+        V, ev = V[:, keep], ev[keep]
+    return WM @ (V / ev) @ V.T, rank
 
 
 @dataclass(frozen=True)

@@ -66,11 +66,11 @@ class TipPosition(Task):
         when an orientation is set."""
         if self.target is None:
             raise TaskDefinitionError(f"task {self.name!r} has no target: call set_target()")
-        tip = kin.shape.tip
-        err = self.target - tip[:3, 3]
+        shape = kin.shape
+        err = self.target - shape.positions[-1]
         if self.orientation is None:
             return err
-        rotvec = Rotation.from_matrix(self.orientation @ tip[:3, :3].T).as_rotvec()
+        rotvec = Rotation.from_matrix(self.orientation @ shape.rotations[-1].T).as_rotvec()
         return np.concatenate([err, rotvec])
 
     def equality(self, kin, dt) -> Equality:
