@@ -85,10 +85,12 @@ def _pinv(Winv: np.ndarray, M: np.ndarray, rcond: float) -> tuple[np.ndarray, in
     K = M @ WM
     ev, V = np.linalg.eigh(0.5 * (K + K.T))
     keep = ev > rcond * max(ev[-1], 0.0)
-    if not np.any(keep):
+    rank = int(np.count_nonzero(keep))
+    if rank == 0:
         return np.zeros_like(WM), 0
-    Vk = V[:, keep]
-    return WM @ (Vk / ev[keep]) @ Vk.T, int(np.count_nonzero(keep))
+    if rank < len(ev):
+        V, ev = V[:, keep], ev[keep]
+    return WM @ (V / ev) @ V.T, rank
 
 
 @dataclass(frozen=True)
@@ -113,14 +115,13 @@ def _scale_interval(C: np.ndarray, d: np.ndarray, u: np.ndarray, v: np.ndarray
     """``[lo, hi]`` of the scales ``s`` in ``[0, 1]`` with ``C (u + s v) <= d`` (empty when
     ``lo > hi``)."""
     lo, hi = 0.0, 1.0
-    cu, cv = C @ u, C @ v
-    room = d - cu + TOLERANCE * (1.0 + np.abs(d))
-    for k in range(len(d)):
-        if cv[k] > 0.0:
-            hi = min(hi, room[k] / cv[k])
-        elif cv[k] < 0.0:
-            lo = max(lo, room[k] / cv[k])
-        elif room[k] < 0.0:
+    room = d - C @ u + TOLERANCE * (1.0 + np.abs(d))
+    for r, c in zip(room.tolist(), (C @ v).tolist(), strict=True):  # a few rows: plain floats
+        if c > 0.0:
+            hi = min(hi, r / c)
+        elif c < 0.0:
+            lo = max(lo, r / c)
+        elif r < 0.0:
             return 1.0, 0.0
     return lo, hi
 
@@ -128,20 +129,22 @@ def _scale_interval(C: np.ndarray, d: np.ndarray, u: np.ndarray, v: np.ndarray
 def saturate(problem: TaskProblem, bounds: Rows, Winv: np.ndarray, rcond: float) -> Saturated:
     """The primary level of the module notes."""
     A, b, n = problem.A, problem.b, problem.n
-    m = A.shape[0]
+    zeros = np.zeros(max(A.shape[0], len(bounds.d)))
     active: list[int] = []
     base_rank = -1
     best: Saturated | None = None
+    is_free = np.ones(len(bounds.d), dtype=bool)
     for _ in range(len(bounds.d) + 1):
-        M = np.vstack([A, bounds.C[active]])
+        M = np.concatenate((A, bounds.C[active]))
         pinv, rank = _pinv(Winv, M, rcond)
         if base_rank < 0:
             base_rank = rank
         elif rank < base_rank + len(active):  # the new row depends on the others: stop
             break
-        u = pinv @ np.r_[np.zeros(m), bounds.d[active]]
-        v = pinv @ np.r_[b, np.zeros(len(active))]
-        free = np.setdiff1d(np.arange(len(bounds.d)), active)
+        u = pinv @ np.concatenate((zeros[:A.shape[0]], bounds.d[active]))
+        v = pinv @ np.concatenate((b, zeros[:len(active)]))
+        is_free[active] = False
+        free = np.flatnonzero(is_free)
         lo, hi = _scale_interval(bounds.C[free], bounds.d[free], u, v)
         if lo <= hi and (best is None or hi > best.scale):
             best = Saturated(u + hi * v, hi, tuple(active), pinv, M)
