@@ -2,16 +2,20 @@
 (already in evaluation order) into the arrays of the quantities asked for.
 
 Everything else of :mod:`ctrqp.batch` (inputs, ordering, chunking, engines, outputs) only
-calls this function, so a fused batch kernel can replace its body without touching the rest.
-This body uses the public mechanics API row by row:
-:func:`ctrqp.mechanics.shooting.solve_shape`, :func:`ctrqp.derivatives.kinematics_at` and
-:mod:`ctrqp.manipulability` (through :data:`~ctrqp.batch.quantities.QUANTITIES`).
+calls this function. The rows that a cold solve starts from ``y_u(0) = 0`` (unloaded) are
+solved together in one numba call (:func:`ctrqp.mechanics.sweep.cold_shapes`: Newton and the
+Jacobi test, the same bits as :func:`~ctrqp.mechanics.shooting.solve_shape`); the others,
+and those the sweep leaves (no convergence, unstable), row by row through
+:func:`~ctrqp.mechanics.shooting.solve_shape`. The quantities come from
+:func:`ctrqp.derivatives.kinematics_at` and :mod:`ctrqp.manipulability` (through
+:data:`~ctrqp.batch.quantities.QUANTITIES`).
 
 Starts (``start``):
 
 ``"cold"`` (default)
-    every row is solved cold, exactly as ``robot.solve(q, w)`` alone would (the same code
-    path, so the same bits): the equilibrium of each row does not depend on its neighbours.
+    every row is solved cold, exactly as ``robot.solve(q, w)`` alone would (the same
+    kernels with the same arguments, so the same bits): the equilibrium of each row does not
+    depend on its neighbours.
 ``"warm"``
     each row is warm-started from the previous row of its chain (``chain_starts`` marks the
     first row of each chain, solved cold). A warm start is kept when it converged by chord
@@ -36,6 +40,7 @@ from ctrqp.errors import ConfigurationError, ConvergenceError, CtrqpError, Ctrqp
 from ctrqp.mechanics.shape import Shape
 from ctrqp.mechanics.shooting import solve_shape
 from ctrqp.mechanics.stages import unknown_scale
+from ctrqp.mechanics.sweep import cold_shapes
 
 __all__ = ["ROW_SECONDS", "STARTS", "evaluate_chunk", "same_equilibrium"]
 
@@ -97,6 +102,26 @@ def _empty(names: Sequence[str], n: int, m: int) -> dict[str, np.ndarray]:
     return out
 
 
+def _check(robot, q, w) -> int:
+    """``ok``, ``invalid`` (NaN / inf) or ``outside`` (not in the joint space) for one row."""
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))):
+        return st.INVALID
+    try:
+        robot.check_q(q, strict=True)
+    except ConfigurationError:
+        return st.OUTSIDE
+    return st.OK
+
+
+def _presolved(robot, qs, wrenches, checks, chain, start) -> list[Shape | None]:
+    """The rows that a cold solve starts from ``y_u(0) = 0`` (valid, unloaded, and with
+    ``start="warm"`` the first of a chain) solved in one call (:func:`cold_shapes`)."""
+    todo = (checks == st.OK) & ~np.any(wrenches != 0.0, axis=1)
+    if start == "warm":
+        todo &= chain
+    return cold_shapes(robot, qs, todo) if np.any(todo) else [None] * len(qs)
+
+
 def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequence[str], *,
                    directions: Mapping[str, np.ndarray] | None = None,
                    chain_starts: np.ndarray | None = None,
@@ -116,24 +141,23 @@ def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequ
     out = _empty(names, robot.n, m)
     order = order_needed(names)
     dirs = dict(directions or {})
-    chain = np.zeros(m, dtype=bool) if chain_starts is None else np.asarray(chain_starts)
+    chain = np.zeros(m, dtype=bool) if chain_starts is None else np.array(chain_starts, bool)
+    chain[:1] = True
+    checks = np.array([_check(robot, qs[i], wrenches[i]) for i in range(m)], dtype=np.int8)
+    presolved = _presolved(robot, qs, wrenches, checks, chain, start)
     prev: Shape | None = None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CtrqpWarning)  # stability is a column, not a warning
         for i in range(m):
-            q, w = qs[i], wrenches[i]
-            if i == 0 or chain[i]:
+            if chain[i] or checks[i] != st.OK:
                 prev = None
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))):
-                out["status"][i], prev = st.INVALID, None
+            if checks[i] != st.OK:
+                out["status"][i] = checks[i]
                 continue
+            shape, code = presolved[i], st.OK
             try:
-                robot.check_q(q, strict=True)
-            except ConfigurationError:
-                out["status"][i], prev = st.OUTSIDE, None
-                continue
-            try:
-                shape, code = _solve(robot, q, w, prev, start)
+                if shape is None:
+                    shape, code = _solve(robot, qs[i], wrenches[i], prev, start)
             except ConvergenceError as exc:
                 out["status"][i], out["residual"][i], prev = st.NO_EQUILIBRIUM, exc.residual, None
                 continue

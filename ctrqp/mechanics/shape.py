@@ -96,6 +96,13 @@ class Shape:
             self._jacobi.append(elastic_stability(self))
         return self._jacobi[0]
 
+    def with_test(self, test: Stability) -> Shape:
+        """This shape with its Jacobi test ``test`` (computed elsewhere, as
+        :attr:`jacobi_test` would) cached; returns ``self``."""
+        if not self._jacobi:
+            self._jacobi.append(test)
+        return self
+
     @property
     def stability(self) -> float:
         """Elastic stability measure: ``det(B_u) (sum E I)^2`` on a stable equilibrium (1 for

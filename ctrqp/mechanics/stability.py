@@ -42,7 +42,8 @@ from numba import njit
 from ctrqp.mechanics import core
 from ctrqp.mechanics.shape import Shape
 
-__all__ = ["Stability", "elastic_stability", "stability_gradient"]
+__all__ = ["Stability", "elastic_stability", "ends_of", "frames", "jacobi_count", "scales",
+           "stability_gradient", "stability_of", "tube_ends", "wavenumber"]
 
 MAX_PHASE_STEP = math.pi / 2
 """Default largest change of the phase of ``det W`` between two samples; larger steps are
@@ -81,28 +82,50 @@ class Stability:
         return self.index == 0
 
 
-def _wavenumber(shape: Shape) -> float:
-    """The largest of the wavenumbers (1/m) of the robot's length, of the tip load on tube 1
-    and of the torsion-bending coupling: the eigen-angles of ``W`` in the coordinates of
-    :func:`_scales` move by about ``2 omega`` per metre at most."""
-    tp = shape.robot.tube_table
-    force, moment = np.linalg.norm(shape.wrench[:3]), np.linalg.norm(shape.wrench[3:])
-    return max(1.0 / shape.length, math.sqrt(force / tp[0, 0]), moment / (2.0 * tp[0, 0]),
-               float(np.max(tp[:, 2] * np.sqrt(tp[:, 0] / tp[:, 1]))))
+@njit(cache=True)
+def wavenumber(tp, w, length):
+    """The largest of the wavenumbers (1/m) of the robot's ``length``, of the tip load ``w``
+    on tube 1 and of the torsion-bending coupling: the eigen-angles of ``W`` in the
+    coordinates of :func:`scales` move by about ``2 omega`` per metre at most."""
+    force = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    moment = math.sqrt(w[3] * w[3] + w[4] * w[4] + w[5] * w[5])
+    omega = max(1.0 / length, math.sqrt(force / tp[0, 0]), moment / (2.0 * tp[0, 0]))
+    for i in range(tp.shape[0]):
+        omega = max(omega, tp[i, 2] * math.sqrt(tp[i, 0] / tp[i, 1]))
+    return omega
+
+
+@njit(cache=True)
+def scales(tp, omega):
+    """Symplectic scaling ``sqrt(stiffness omega)`` of the canonical coordinates
+    ``[eta_x, eta_y, eta_z, psi_2..psi_n]`` with tube 1's stiffnesses (the smallest) and
+    ``omega`` of :func:`wavenumber` (the count does not depend on it)."""
+    n = tp.shape[0]
+    out = np.empty(n + 2)
+    out[0] = out[1] = math.sqrt(tp[0, 0] * omega)
+    for i in range(n):
+        out[2 + i] = math.sqrt(tp[i, 1] * omega)
+    return out
 
 
 def _scales(shape: Shape) -> np.ndarray:
-    """Symplectic scaling ``sqrt(stiffness omega)`` of the canonical coordinates
-    ``[eta_x, eta_y, eta_z, psi_2..psi_n]`` with tube 1's stiffnesses (the smallest) and
-    ``omega`` of :func:`_wavenumber` (the count does not depend on it)."""
     tp = shape.robot.tube_table
-    return np.sqrt(np.r_[tp[0, 0], tp[0, 0], tp[:, 1]] * _wavenumber(shape))
+    return scales(tp, wavenumber(tp, shape.wrench, shape.length))
+
+
+@njit(cache=True)
+def ends_of(tp, q):
+    """Arc lengths ``s_e,i`` where the tubes end, as the core's layout takes them (an outer
+    tube never ends after an inner one)."""
+    out = q[1::2] + tp[:, 4]
+    for i in range(1, out.shape[0]):
+        out[i] = min(out[i], out[i - 1])
+    return out
 
 
 def tube_ends(robot, q: np.ndarray) -> np.ndarray:
-    """Arc lengths ``s_e,i`` where the tubes end, as the core's layout takes them (an outer
-    tube never ends after an inner one)."""
-    return np.minimum.accumulate(q[1::2] + robot.tube_table[:, 4])
+    """:func:`ends_of` for ``robot``."""
+    return ends_of(robot.tube_table, np.asarray(q, dtype=np.float64))
 
 
 @njit(cache=True)
@@ -181,34 +204,50 @@ def eigen_angles(X, P):
     return out
 
 
+@njit(cache=True)
+def frames(tp, q, w, yu, max_step, points, scale):
+    """``(B_u, X, P, mu_L)``: one first-order integration along ``y_u(0)`` and its Jacobi
+    frames (:func:`jacobi_frames`) at the ascending arc lengths ``points``."""
+    _, b, Yp, _, _ = core.evaluate(tp, q, w, yu, core.unknown_seeds(tp.shape[0]), 0, points,
+                                   max_step)
+    X, P, mu = jacobi_frames(Yp, tp, points, ends_of(tp, q), scale)
+    return b[:, 1:].copy(), X, P, mu
+
+
 def _frames(shape: Shape, points: np.ndarray):
     robot = shape.robot
-    _, b, Yp, _, _ = core.evaluate(robot.tube_table, shape.q, shape.wrench, shape.y_u0,
-                                   core.unknown_seeds(robot.n), 0, points, robot.max_step)
-    X, P, mu = jacobi_frames(Yp, robot.tube_table, points, tube_ends(robot, shape.q),
-                             _scales(shape))
-    return b[:, 1:], X, P, mu
+    return frames(robot.tube_table, shape.q, shape.wrench, shape.y_u0, robot.max_step,
+                  np.asarray(points, dtype=np.float64), _scales(shape))
 
 
-def _sampled_frames(shape: Shape, samples: int, max_phase_step: float):
-    """Frames at ``samples`` arc lengths (more under large loads: at least
-    ``4 (n + 2) omega L / (3 pi)``, so that the ``n + 2`` angles moving at ``2 omega`` cannot
-    alias a phase step of ``3 pi / 2``) and the tube ends, the intervals subdivided until the
-    phase of ``det W`` moves by at most ``max_phase_step`` between samples. Returns ``(B_u, X,
-    P, mu_L, phase change from the first sample after s = 0 to the tip)``."""
-    count = max(samples, math.ceil(4.0 * (shape.robot.n + 2) * _wavenumber(shape)
-                                   * shape.length / (3.0 * math.pi)))
-    points = np.union1d(np.linspace(0.0, shape.length, count), tube_ends(shape.robot,
-                                                                         shape.q))
+@njit(cache=True)
+def jacobi_count(tp, q, w, yu, max_step, samples, max_phase_step):
+    """The counts of the test at ``y_u(0) = yu``: frames at ``samples`` arc lengths (more
+    under large loads: at least ``4 (n + 2) omega L / (3 pi)``, so that the ``n + 2`` angles
+    moving at ``2 omega`` cannot alias a phase step of ``3 pi / 2``) and the tube ends, the
+    intervals subdivided until the phase of ``det W`` moves by at most ``max_phase_step``
+    between samples. Returns ``(conjugate points, negative tip angles (the negative
+    eigenvalues of S where the load is conservative), det(B_u) (sum E I)^2, X(L), P(L),
+    mu_L, scale)``."""
+    n = tp.shape[0]
+    length = q[1] + tp[0, 4]
+    scale = scales(tp, wavenumber(tp, w, length))
+    count = max(samples, math.ceil(4.0 * (n + 2) * wavenumber(tp, w, length) * length
+                                   / (3.0 * math.pi)))
+    points = np.union1d(np.linspace(0.0, length, count), ends_of(tp, q))
     for _ in range(MAX_REFINEMENTS + 1):
-        Bu, X, P, mu = _frames(shape, points)
+        Bu, X, P, mu = frames(tp, q, w, yu, max_step, points, scale)
         step = phase_steps(X[1:], P[1:])
         big = np.flatnonzero(np.abs(step) > max_phase_step)
         if big.size == 0:
             break
-        mids = 0.5 * (points[1 + big] + points[2 + big])
-        points = np.sort(np.concatenate([points, mids]))
-    return Bu, X, P, mu, float(step.sum())
+        points = np.sort(np.concatenate((points, 0.5 * (points[1 + big] + points[2 + big]))))
+    start = eigen_angles(X[1], P[1])
+    tip = eigen_angles(X[-1], P[-1])
+    conjugate = round((tip.sum() - start.sum() - step.sum()) / (2.0 * math.pi))
+    det = np.linalg.det(Bu) * tp[:, 0].sum() ** 2
+    return (conjugate, np.count_nonzero(tip < 0.0), det, X[-1].copy(), P[-1].copy(), mu,
+            scale)
 
 
 def elastic_stability(shape: Shape, *, samples: int = SAMPLES,
@@ -216,26 +255,26 @@ def elastic_stability(shape: Shape, *, samples: int = SAMPLES,
     """The Jacobi test of ``shape`` (see :class:`Stability` and the module notes): one
     first-order integration along ``y_u(0)``, its jets sampled at ``samples`` arc lengths and
     the tube ends, refined where the phase of ``det W`` moves by more than
-    ``max_phase_step``."""
+    ``max_phase_step`` (:func:`jacobi_count`)."""
     robot = shape.robot
     n = robot.n
-    Bu, X, P, mu, travel = _sampled_frames(shape, samples, max_phase_step)
-    start = eigen_angles(X[1], P[1])
-    tip = eigen_angles(X[-1], P[-1])
-    conjugate = round(float(tip.sum() - start.sum() - travel) / (2.0 * math.pi))
-    if not np.any(shape.wrench[3:]):  # conservative: S symmetric, inertia from the angles
-        negative = int(np.count_nonzero(tip < 0.0))
-    else:
-        scale = _scales(shape)
+    conjugate, negative, det, X, P, mu, scale = jacobi_count(
+        robot.tube_table, shape.q, shape.wrench, shape.y_u0, robot.max_step, samples,
+        max_phase_step)
+    if np.any(shape.wrench[3:]):  # not conservative: S is not symmetric
         K = np.zeros((n + 2, n + 2))
         K[:3, :3] = 0.5 * np.array([[0.0, mu[2], -mu[1]], [-mu[2], 0.0, mu[0]],
                                     [mu[1], -mu[0], 0.0]]) / np.outer(scale[:3], scale[:3])
-        lam = scipy.linalg.eigvals(P[-1] + K @ X[-1], X[-1])
+        lam = scipy.linalg.eigvals(P + K @ X, X)
         negative = int(np.count_nonzero(np.isfinite(lam) & (lam.real < 0.0)))
+    return stability_of(int(conjugate), int(negative), float(det))
+
+
+def stability_of(conjugate: int, negative: int, det: float) -> Stability:
+    """The :class:`Stability` of the counts and the determinant of :func:`jacobi_count`."""
     index = conjugate + negative
-    det = float(np.linalg.det(Bu)) * robot.tube_table[:, 0].sum() ** 2
-    value = det if index == 0 else -abs(det)
-    return Stability(value=value, index=index, conjugate=conjugate, determinant=det)
+    return Stability(value=det if index == 0 else -abs(det), index=index, conjugate=conjugate,
+                     determinant=det)
 
 
 def _pair_columns(nu: int, M: int) -> np.ndarray:

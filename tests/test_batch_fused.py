@@ -1,0 +1,79 @@
+"""The fused cold rows of a batch (:mod:`ctrqp.mechanics.sweep`): the same bits as a cold
+solve of each row, the rows it leaves solved row by row, bad rows marked."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import ctrqp
+import ctrqp.batch as cb
+from ctrqp.batch import status as st
+from ctrqp.mechanics.shooting import solve_shape
+from ctrqp.mechanics.sweep import cold_shapes
+
+
+@pytest.fixture(scope="module")
+def qs(robot):
+    rng = np.random.default_rng(41)
+    return np.array([robot.random_q(rng) for _ in range(120)])
+
+
+def _cold(robot, q):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ctrqp.CtrqpWarning)
+        return solve_shape(robot, q, check_stability=False)
+
+
+def test_swept_rows_are_the_cold_solves_bit_for_bit(robot, qs):
+    todo = np.ones(len(qs), dtype=bool)
+    todo[3] = False
+    shapes = cold_shapes(robot, qs, todo)
+    assert shapes[3] is None
+    left = 0
+    for i, (q, shape) in enumerate(zip(qs, shapes, strict=True)):
+        ref = _cold(robot, q)
+        if shape is None:  # Newton from zero failed or found an unstable equilibrium
+            left += 1
+            assert ref.method != "newton" or not ref.stable or i == 3
+            continue
+        assert ref.method == shape.method == "newton" and shape.stable
+        for name in ("positions", "rotations", "torsion", "moment", "y_u0", "chord_matrix"):
+            assert np.array_equal(getattr(shape, name), getattr(ref, name)), name
+        assert (shape.residual, shape.iterations, shape.rhs_evaluations) == (
+            ref.residual, ref.iterations, ref.rhs_evaluations)
+        assert shape.jacobi_test == ref.jacobi_test
+    assert 1 < left < len(qs) // 4  # the set has rows the sweep leaves
+
+
+def test_unloaded_maps_equal_cold_solves_and_kinematics(robot, qs):
+    out = cb.evaluate(robot, qs, None, ("tip", "J", "vmi", "stability"), engine="serial",
+                      progress=False)
+    assert np.all(out["converged"])
+    for i, q in enumerate(qs):
+        shape = _cold(robot, q)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ctrqp.CtrqpWarning)
+            kin = robot.kinematics(q)
+        assert out["status"][i] == (st.OK if shape.stable else st.UNSTABLE)
+        assert np.array_equal(out["tip"][i], shape.tip_position)
+        assert out["residual"][i] == shape.residual
+        assert out["stability"][i] == shape.stability
+        assert np.max(np.abs(out["J"][i] - kin.J)) <= 1e-8 * np.max(np.abs(kin.J))
+
+
+def test_bad_rows_between_swept_rows_keep_their_status(robot, qs):
+    bad = qs[:8].copy()
+    bad[2, 0] = np.inf
+    bad[5, 1] = 0.02  # beta_1 > 0
+    w = np.zeros((8, 6))
+    w[6, 2] = -0.05  # a loaded row: solved row by row
+    out = cb.evaluate(robot, bad, w, ("tip",), engine="serial", progress=False)
+    assert out["status"][2] == st.INVALID and out["status"][5] == st.OUTSIDE
+    assert np.all(np.isnan(out["tip"][[2, 5]]))
+    for i in (0, 1, 3, 4, 6, 7):
+        ref = _cold(robot, bad[i]) if i != 6 else solve_shape(robot, bad[i], w[i],
+                                                              check_stability=False)
+        assert np.array_equal(out["tip"][i], ref.tip_position)
