@@ -77,3 +77,27 @@ def test_bad_rows_between_swept_rows_keep_their_status(robot, qs):
         ref = _cold(robot, bad[i]) if i != 6 else solve_shape(robot, bad[i], w[i],
                                                               check_stability=False)
         assert np.array_equal(out["tip"][i], ref.tip_position)
+
+
+@pytest.mark.parametrize("wrench", [None, [0.02, -0.03, 0.05, 0.0, 0.0, 0.0],
+                                    [0.02, -0.03, 0.05, 1e-3, 0.0, 0.0]],
+                         ids=["unloaded", "force", "force+moment"])
+def test_warm_rows_are_the_row_by_row_warm_starts_bit_for_bit(robot, wrench):
+    from ctrqp.batch.kernel import _solve, evaluate_chunk
+
+    grid = cb.Grid(robot, (np.linspace(-3.0, 3.0, 24), np.array([0.06]), np.array([2.0]),
+                           np.array([0.05]), np.linspace(-1.0, 1.0, 2), np.array([0.04])))
+    block = grid.block(0, grid.size)
+    ws = np.broadcast_to(np.zeros(6) if wrench is None else np.asarray(wrench), (48, 6))
+    out = evaluate_chunk(robot, block.qs, ws, ("tip",), chain_starts=block.chain_starts,
+                         start="warm")
+    prev = None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ctrqp.CtrqpWarning)
+        for i, q in enumerate(block.qs):
+            shape, code = _solve(robot, q, ws[i], None if block.chain_starts[i] else prev,
+                                 "warm")
+            assert np.array_equal(out["tip"][i], shape.tip_position)
+            assert out["residual"][i] == shape.residual
+            assert out["status"][i] == (code if code != st.OK or shape.stable else st.UNSTABLE)
+            prev = shape

@@ -2,10 +2,11 @@
 (already in evaluation order) into the arrays of the quantities asked for.
 
 Everything else of :mod:`ctrqp.batch` (inputs, ordering, chunking, engines, outputs) only
-calls this function. The rows that a cold solve starts from ``y_u(0) = 0`` (unloaded) are
-solved together in one numba call (:func:`ctrqp.mechanics.sweep.cold_shapes`: Newton and the
-Jacobi test, the same bits as :func:`~ctrqp.mechanics.shooting.solve_shape`); the others,
-and those the sweep leaves (no convergence, unstable), row by row through
+calls this function. Rows are solved in numba calls over many rows
+(:mod:`ctrqp.mechanics.sweep`: the unloaded rows that a cold solve starts from ``y_u(0) =
+0``, and with ``start="warm"`` the runs of a chain that chord or Newton iterations finish),
+each with the same bits as :func:`~ctrqp.mechanics.shooting.solve_shape` alone; the rows
+those leave (loaded cold rows, no convergence, unstable equilibria) row by row through
 :func:`~ctrqp.mechanics.shooting.solve_shape`. The quantities come from
 :func:`ctrqp.derivatives.kinematics_at` and :mod:`ctrqp.manipulability` (through
 :data:`~ctrqp.batch.quantities.QUANTITIES`).
@@ -40,7 +41,7 @@ from ctrqp.errors import ConfigurationError, ConvergenceError, CtrqpError, Ctrqp
 from ctrqp.mechanics.shape import Shape
 from ctrqp.mechanics.shooting import solve_shape
 from ctrqp.mechanics.stages import unknown_scale
-from ctrqp.mechanics.sweep import cold_shapes
+from ctrqp.mechanics.sweep import cold_shapes, warm_shapes
 
 __all__ = ["ROW_SECONDS", "STARTS", "evaluate_chunk", "same_equilibrium"]
 
@@ -145,6 +146,8 @@ def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequ
     chain[:1] = True
     checks = np.array([_check(robot, qs[i], wrenches[i]) for i in range(m)], dtype=np.int8)
     presolved = _presolved(robot, qs, wrenches, checks, chain, start)
+    stops = chain | (checks != st.OK)
+    tried = np.full(m, start != "warm")
     prev: Shape | None = None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CtrqpWarning)  # stability is a column, not a warning
@@ -154,6 +157,11 @@ def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequ
             if checks[i] != st.OK:
                 out["status"][i] = checks[i]
                 continue
+            if presolved[i] is None and prev is not None and not tried[i]:
+                j = i + 1 + int(np.argmax(np.r_[chain[i + 1:], True]))  # the chain's end
+                run = warm_shapes(robot, qs[i:j], wrenches[i:j], stops[i:j], prev)
+                presolved[i:i + len(run)] = run
+                tried[i:i + len(run) + 1] = True  # the row that ends the run: row by row
             shape, code = presolved[i], st.OK
             try:
                 if shape is None:

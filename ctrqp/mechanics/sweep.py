@@ -1,11 +1,15 @@
-"""Cold solves of many unloaded configurations in one numba call: for each row, the first
-stage of :func:`~ctrqp.mechanics.shooting.solve_shape` (damped Newton from ``y_u(0) = 0``,
-the same kernel with the same arguments, so the same bits) and the Jacobi test of its
-equilibrium (:func:`~ctrqp.mechanics.stability.jacobi_count`).
+"""Many rows of configurations solved in one numba call, each exactly as
+:func:`~ctrqp.mechanics.shooting.solve_shape` would (the same kernels with the same
+arguments, so the same bits), where its first stages find a stable equilibrium:
 
-A row that this stage finishes with a stable equilibrium is what the cold solve returns; the
-others (Newton did not converge, a singular ``B_u``, an unstable equilibrium) are left to
-:func:`~ctrqp.mechanics.shooting.solve_shape`, whose later stages take over from there.
+* cold and unloaded (:func:`cold_shapes`): damped Newton from ``y_u(0) = 0``;
+* warm from the previous row (:func:`warm_shapes`): chord iterations with the previous
+  row's ``B_u``, then Newton from its ``y_u(0)`` (``solve_shape(..., guess=previous)``),
+  each row the guess of the next;
+
+then the Jacobi test of the equilibrium (:func:`~ctrqp.mechanics.stability.jacobi_count`).
+Rows these stages do not finish with a stable equilibrium (no convergence, a singular
+matrix, an unstable equilibrium) are left to :func:`~ctrqp.mechanics.shooting.solve_shape`.
 """
 
 from __future__ import annotations
@@ -16,67 +20,144 @@ from numba import njit
 from ctrqp.mechanics import core
 from ctrqp.mechanics.shape import Shape
 from ctrqp.mechanics.stability import MAX_PHASE_STEP, SAMPLES, jacobi_count, stability_of
-from ctrqp.mechanics.stages import MAX_ITER, TOLERANCE, build
+from ctrqp.mechanics.stages import CHORD_ITER, MAX_ITER, TOLERANCE, build
 from ctrqp.mechanics.state import state_size
 
-__all__ = ["cold_rows", "cold_shapes"]
+__all__ = ["cold_rows", "cold_shapes", "warm_rows", "warm_shapes"]
+
+METHODS = ("chord", "newton")
+"""The solve methods of the rows, by the codes of :func:`warm_rows`."""
+
+
+@njit(cache=True)
+def _store(tp, qs, todo, max_step):
+    """Room for the results of the rows ``todo``: ``(y_u(0), residual, iterations, B_u, paths,
+    path rows, RHS evaluations, det(B_u) (sum E I)^2, method code)``."""
+    m, n = qs.shape[0], tp.shape[0]
+    longest = 1
+    for i in range(m):
+        if todo[i]:
+            longest = max(longest, core.path_rows(tp, qs[i], max_step))
+    return (np.zeros((m, n + 2)), np.full(m, np.inf), np.zeros(m, np.int64),
+            np.zeros((m, n + 2, n + 2)), np.zeros((m, longest, 1 + state_size(n))),
+            np.zeros(m, np.int64), np.zeros(m, np.int64), np.zeros(m), np.zeros(m, np.int64))
+
+
+@njit(cache=True)
+def _keep(store, i, q, w, res, max_step, samples, max_phase_step, tp, method):
+    """Test the converged packed result ``res`` of row ``i``, store it; whether stable."""
+    yu, residual, iterations, Bu, path, evals = res
+    conjugate, negative, det, _, _, _, _ = jacobi_count(tp, q, w, yu, max_step, samples,
+                                                        max_phase_step)
+    yus, residuals, its, Bus, paths, rows, evs, dets, methods = store
+    yus[i], residuals[i], its[i], Bus[i] = yu, residual, iterations, Bu
+    paths[i, :path.shape[0]] = path
+    rows[i], evs[i], dets[i], methods[i] = path.shape[0], evals, det, method
+    return conjugate + negative == 0
 
 
 @njit(cache=True)
 def cold_rows(tp, qs, todo, max_step, tol, max_iter, samples, max_phase_step):
     """Newton from ``y_u(0) = 0`` (``max_iter`` iterations, 20 halvings, unloaded) and the
-    Jacobi test of the rows ``todo`` of ``qs``. Returns per row ``done`` (converged on a
-    stable equilibrium), ``y_u(0)``, residual, iterations, ``B_u``, the core's path (in
-    ``paths[i, :rows[i]]``), RHS evaluations and ``det(B_u) (sum E I)^2``."""
-    m, n = qs.shape[0], tp.shape[0]
-    nu = n + 2
-    longest = 1
-    for i in range(m):
-        if todo[i]:
-            longest = max(longest, core.path_rows(tp, qs[i], max_step))
+    Jacobi test of the rows ``todo`` of ``qs``: ``(done, store)``, ``done`` the rows
+    converged on a stable equilibrium (the store: see :func:`_store`)."""
+    m, nu = qs.shape[0], tp.shape[0] + 2
+    store = _store(tp, qs, todo, max_step)
     w = np.zeros(6)
     done = np.zeros(m, np.bool_)
-    yus = np.zeros((m, nu))
-    residual = np.full(m, np.inf)
-    iterations = np.zeros(m, np.int64)
-    Bus = np.zeros((m, nu, nu))
-    paths = np.zeros((m, longest, 1 + state_size(n)))
-    rows = np.zeros(m, np.int64)
-    evals = np.zeros(m, np.int64)
-    dets = np.zeros(m)
     for i in range(m):
         if not todo[i]:
             continue
         try:
-            yu, res, it, Bu, path, ev, ok = core.newton(tp, qs[i], w, np.zeros(nu), max_step,
-                                                        tol, max_iter, 20)
+            yu, r, it, Bu, path, ev, ok = core.newton(tp, qs[i], w, np.zeros(nu), max_step, tol,
+                                                      max_iter, 20)
         except Exception:  # a singular B_u in numba's LAPACK call
             continue
-        if not ok:
+        if ok:
+            done[i] = _keep(store, i, qs[i], w, (yu, r, it, Bu, path, ev), max_step, samples,
+                            max_phase_step, tp, 1)
+    return done, store
+
+
+@njit(cache=True)
+def _warm(tp, q, w, yu, B, max_step, tol, chord_iter, max_iter):
+    """Chord iterations from ``(yu, B)``, else Newton from ``yu``: ``(method code or -1,
+    y_u(0), residual, iterations, matrix kept, path, evaluations)``."""
+    try:
+        yc, rc, itc, pc, evc, ok = core.chord(tp, q, w, yu, B, max_step, tol, chord_iter)
+        if ok:
+            return 0, yc, rc, itc, B, pc, evc
+    except Exception:  # a singular B
+        pass
+    try:
+        yn, rn, itn, Bn, pn, evn, ok = core.newton(tp, q, w, yu, max_step, tol, max_iter, 20)
+        if ok:
+            return 1, yn, rn, itn, Bn, pn, evn
+    except Exception:
+        pass
+    return -1, yu, np.inf, 0, B, np.zeros((1, 1 + state_size(tp.shape[0]))), 0
+
+
+@njit(cache=True)
+def warm_rows(tp, qs, ws, stops, yu, B, max_step, tol, chord_iter, max_iter, samples,
+              max_phase_step):
+    """Rows ``0, 1, ...`` of ``qs`` under ``ws``, each warm-started from the one before (row 0
+    from ``(yu, B)``), up to the first row that is in ``stops``, repeats the row before, or
+    does not converge on a stable equilibrium: ``(rows done, store)`` (:func:`_store`,
+    methods ``0`` chord, ``1`` Newton)."""
+    m = qs.shape[0]
+    store = _store(tp, qs, ~stops, max_step)
+    for i in range(m):
+        if stops[i] or (i > 0 and np.all(qs[i] == qs[i - 1]) and np.all(ws[i] == ws[i - 1])):
+            return i, store
+        method, yu, r, it, B, path, ev = _warm(tp, qs[i], ws[i], yu, B, max_step, tol,
+                                               chord_iter, max_iter)
+        if method < 0 or not _keep(store, i, qs[i], ws[i], (yu, r, it, B, path, ev), max_step,
+                                   samples, max_phase_step, tp, method):
+            return i, store
+    return m, store
+
+
+def _shapes(robot, qs, ws, done, store) -> list[Shape | None]:
+    """The shapes of the rows ``done`` of a store, their Jacobi tests cached; else ``None``."""
+    yus, res, its, Bus, paths, rows, evals, dets, methods = store
+    out: list[Shape | None] = []
+    for i in range(len(done)):
+        if not done[i]:
+            out.append(None)
             continue
-        conjugate, negative, det, _, _, _, _ = jacobi_count(tp, qs[i], w, yu, max_step,
-                                                            samples, max_phase_step)
-        done[i] = conjugate + negative == 0
-        yus[i], residual[i], iterations[i], Bus[i] = yu, res, it, Bu
-        paths[i, :path.shape[0]] = path
-        rows[i], evals[i], dets[i] = path.shape[0], ev, det
-    return done, yus, residual, iterations, Bus, paths, rows, evals, dets
+        packed = (yus[i], res[i], its[i], Bus[i], paths[i, :rows[i]], evals[i], True)
+        shape = build(robot, np.array(qs[i], dtype=np.float64), np.array(ws[i], dtype=np.float64),
+                      packed, METHODS[methods[i]])
+        out.append(shape.with_test(stability_of(0, 0, float(dets[i]))))
+    return out
 
 
 def cold_shapes(robot, qs: np.ndarray, todo: np.ndarray) -> list[Shape | None]:
     """For each row of ``qs`` (valid joint vectors where ``todo``), the :class:`Shape` of
     the cold unloaded solve when its first stage finds a stable equilibrium (equal to
-    ``solve_shape(robot, q)``, its Jacobi test cached), else ``None``."""
-    done, yus, res, its, Bus, paths, rows, evals, dets = cold_rows(
-        robot.tube_table, np.ascontiguousarray(qs, dtype=np.float64), np.asarray(todo, bool),
-        robot.max_step, TOLERANCE, MAX_ITER, SAMPLES, MAX_PHASE_STEP)
-    out: list[Shape | None] = []
-    w = np.zeros(6)
-    for i in range(len(qs)):
-        if not done[i]:
-            out.append(None)
-            continue
-        packed = (yus[i], res[i], its[i], Bus[i], paths[i, :rows[i]], evals[i], True)
-        shape = build(robot, np.array(qs[i], dtype=np.float64), w, packed, "newton")
-        out.append(shape.with_test(stability_of(0, 0, float(dets[i]))))
-    return out
+    ``solve_shape(robot, q)``), else ``None``."""
+    qs = np.ascontiguousarray(qs, dtype=np.float64)
+    done, store = cold_rows(robot.tube_table, qs, np.asarray(todo, bool), robot.max_step,
+                            TOLERANCE, MAX_ITER, SAMPLES, MAX_PHASE_STEP)
+    return _shapes(robot, qs, np.zeros((len(qs), 6)), done, store)
+
+
+def warm_shapes(robot, qs: np.ndarray, ws: np.ndarray, stops: np.ndarray,
+                guess: Shape) -> list[Shape]:
+    """The shapes of the first rows of ``qs`` under ``ws`` warm-started one from the other
+    (the first from ``guess``), each equal to ``solve_shape(robot, q, w, guess=previous,
+    fallbacks=False)`` and kept only when chord or Newton iterations found a stable
+    equilibrium; they end before the first row that is in ``stops`` (valid rows only), has a
+    tip moment (a load the test counts only in SciPy), or that those stages do not finish."""
+    qs = np.ascontiguousarray(qs, dtype=np.float64)
+    ws = np.ascontiguousarray(ws, dtype=np.float64)
+    if np.array_equal(guess.q, qs[0]) and np.array_equal(guess.wrench, ws[0]):
+        return []  # the guess itself (solve_shape returns it)
+    stops = np.asarray(stops, bool) | np.any(ws[:, 3:] != 0.0, axis=1)  # tested conservative
+    count, store = warm_rows(robot.tube_table, qs, ws, stops, guess.y_u0,
+                             np.ascontiguousarray(guess.chord_matrix), robot.max_step,
+                             TOLERANCE, CHORD_ITER, MAX_ITER, SAMPLES, MAX_PHASE_STEP)
+    done = np.arange(len(qs)) < count
+    return [s for s in _shapes(robot, qs[:count], ws[:count], done[:count], store)
+            if s is not None]
