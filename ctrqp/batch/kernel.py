@@ -24,7 +24,8 @@ Starts (``start``):
     cold, and where the cold solve's equilibrium differs from the warm one the row holds the
     cold values with the status ``branch``. A warm start that lands on another *stable*
     equilibrium than the cold solve (the multi-stable parts of the joint space) is not
-    detected: measured on the paper robot, unloaded, about 3 rows in 1000 random samples.
+    detected: measured on the paper robot, unloaded, 2 rows in 2000 random samples
+    (``Samples(robot, 2000, 0)``, tips more than 1e-9 m from the cold solve's; 29 ``branch``).
 """
 
 from __future__ import annotations
@@ -45,9 +46,10 @@ from ctrqp.mechanics.sweep import cold_shapes, warm_shapes
 
 __all__ = ["ROW_SECONDS", "STARTS", "evaluate_chunk", "same_equilibrium"]
 
-ROW_SECONDS = {0: 2.5e-3, 1: 4.5e-3, 2: 7e-3}
+ROW_SECONDS = {0: 7e-4, 1: 9e-4, 2: 1.5e-3}
 """Seconds one row of this body costs on one core by derivative order (the paper robot, cold
-starts): what the default chunk size is computed from."""
+starts, random samples, measured on the shared 2-core machine): what the default chunk size
+is computed from."""
 
 STARTS = ("cold", "warm")
 """The start policies of :func:`evaluate_chunk`."""

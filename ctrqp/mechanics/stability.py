@@ -231,9 +231,9 @@ def jacobi_count(tp, q, w, yu, max_step, samples, max_phase_step):
     mu_L, scale)``."""
     n = tp.shape[0]
     length = q[1] + tp[0, 4]
-    scale = scales(tp, wavenumber(tp, w, length))
-    count = max(samples, math.ceil(4.0 * (n + 2) * wavenumber(tp, w, length) * length
-                                   / (3.0 * math.pi)))
+    omega = wavenumber(tp, w, length)
+    scale = scales(tp, omega)
+    count = max(samples, math.ceil(4.0 * (n + 2) * omega * length / (3.0 * math.pi)))
     points = np.union1d(np.linspace(0.0, length, count), ends_of(tp, q))
     for _ in range(MAX_REFINEMENTS + 1):
         Bu, X, P, mu = frames(tp, q, w, yu, max_step, points, scale)
