@@ -48,15 +48,15 @@ def nearest_neighbour_order(qs: np.ndarray) -> np.ndarray:
     go to the lower row; rows with NaN come last, in their order)."""
     _m, _dof = qs.shape
     finite = np.all(np.isfinite(qs), axis=1)
-    alpha, beta = qs[:, 0::2], qs[:, 1::2]
-    X = np.hstack([np.cos(alpha), np.sin(alpha), beta / BETA_SCALE])
     rows = np.flatnonzero(finite)
     if rows.size < 2:
         return np.concatenate([rows, np.flatnonzero(~finite)])
+    alpha, beta = qs[rows, 0::2], qs[rows, 1::2]
+    X = np.hstack([np.cos(alpha), np.sin(alpha), beta / BETA_SCALE])
     left = np.ones(rows.size, dtype=bool)
     tour = [0]
     left[0] = False
-    D = np.sum((X[rows][:, None, :] - X[rows][None, :, :]) ** 2, axis=2)
+    D = np.sum((X[:, None, :] - X[None, :, :]) ** 2, axis=2)
     for _ in range(rows.size - 1):
         d = np.where(left, D[tour[-1]], np.inf)
         j = int(np.argmin(d))
