@@ -164,7 +164,7 @@ def control_step(cfg: Configuration, stack: Sequence[Task], solver: Solver, dt: 
     kinks = cfg.robot.kinks
     crossing = kinks.first_crossing(cfg.q, qdot * dt)
     if splits == 0:  # no re-plan left: stop at a kink rather than cross it unchecked
-        t = 1.0 if crossing is None or crossing[0] == 0.0 else crossing[0]
+        t = 1.0 if crossing is None else crossing[0]
         last = cfg.integrate(qdot, t * dt)
         if not _admitted(stack, last):  # a step a task refuses is not taken
             return Step(cfg, out, 0.0 * qdot, tau)

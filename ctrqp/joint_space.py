@@ -11,18 +11,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["JOINT_MARGIN", "ON_KINK", "JointSpace", "Kinks"]
+__all__ = ["JOINT_MARGIN", "JointSpace", "Kinks"]
 
 
 JOINT_MARGIN = 1e-4
 """Distance (m) that limit-safe steps keep from the joint-space boundary (where the adaptive
 joint-limit weight is infinite): the default margin of :meth:`JointSpace.step_rows`."""
-
-
-ON_KINK = 1e-12
-"""``|K q + e|`` (m) below which a configuration lies on a kink: its one-sided Jacobians are
-then those of either side (which one depends on the kind of kink), so a step leaving the
-kink counts as crossing it at once (:meth:`Kinks.first_crossing`)."""
 
 
 @dataclass(frozen=True)
@@ -82,15 +76,13 @@ class Kinks:
         return self.K @ q + self.e
 
     def first_crossing(self, q: np.ndarray, step: np.ndarray) -> tuple[float, int] | None:
-        """``(tau, k)``: the smallest ``tau`` in ``[0, 1]`` at which ``q + tau step`` crosses
-        kink ``k`` (strictly, from one side to the other; ``tau = 0`` when ``q`` lies on the
-        kink, within :data:`ON_KINK`, and the step leaves it), or ``None``."""
+        """``(tau, k)``: the smallest ``tau`` in ``(0, 1]`` at which ``q + tau step`` crosses
+        kink ``k`` (strictly, from one side to the other), or ``None``."""
         h0 = self.values(q)
         rate = self.K @ step
-        leaving = (np.abs(h0) <= ON_KINK) & (rate != 0.0)
-        crossing = np.flatnonzero((h0 * (h0 + rate) < 0.0) | leaving)
+        crossing = np.flatnonzero(h0 * (h0 + rate) < 0.0)
         if crossing.size == 0:
             return None
-        taus = np.where(leaving[crossing], 0.0, -h0[crossing] / rate[crossing])
+        taus = -h0[crossing] / rate[crossing]
         j = int(np.argmin(taus))
         return float(taus[j]), int(crossing[j])

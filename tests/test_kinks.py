@@ -1,7 +1,6 @@
 """Kinks of the forward map (ctrqp.joint_space.Kinks): every named hyperplane is a real kink
 of the mechanics (the shape is continuous across it, its Jacobian jumps), crossings are found
-from either side and from on the kink, and the loop steps off a kink with the Jacobian of
-the side it goes to."""
+from either side, and where two kinks meet the loop slides along both."""
 
 from __future__ import annotations
 
@@ -60,15 +59,14 @@ def test_first_crossing():
     assert kinks.first_crossing(q, np.array([4.0, 1.0])) == (0.25, 0)  # a before b (0.5)
     assert kinks.first_crossing(q, np.array([0.0, 0.5])) is None  # lands on b: not across
     on_b = np.array([0.0, 0.0])
-    assert kinks.first_crossing(on_b, np.array([0.0, -0.1])) == (0.0, 1)  # leaves b
     assert kinks.first_crossing(on_b, np.array([0.1, 0.0])) is None  # slides along b
 
 
-def test_a_step_leaving_a_kink_tracks():
+def test_a_step_where_two_kinks_meet_tracks():
     """From a configuration of the square repeated 75 times on which the curvature transition
-    of tube 3 sits on the constraint plane (and tube 1's on tube 2's end, to 1e-16), TSGP's
-    step toward the next target leaves the first kink; planned with the Jacobian of the kink's
-    other side it missed the target by 1.2 mm."""
+    of tube 3 sits on the constraint plane and tube 1's on tube 2's end (to 1e-16), the plans
+    from either side of one kink cross the other: re-planned past each in turn, the step
+    zig-zagged between them until its splits ran out and stopped 1.2 mm short."""
     scn = load_scenario(ROOT / "tasks" / "square.toml")
     q = np.array([2.0140956297681454, -0.3243748081142389, -2.122005610006876,
                   -0.124374808114239, -4.053432586093877, -0.1])

@@ -56,11 +56,13 @@ DEFAULT_SETTINGS: dict[str, dict] = {
     "scs": {"eps_abs": 1e-10, "eps_rel": 0.0},
 }
 
-#: Backends given the problem in the null space of its equality rows (:func:`eliminated`):
-#: OSQP's ADMM stalls at its iteration limit, at any tolerance, and Clarabel's interior point
-#: stops with InsufficientProgress, when the equality rows and the active bounds leave a thin
-#: feasible set (measured on ``ctrqp bench qp``); on the reduced problem both converge.
-ELIMINATE = {"osqp", "clarabel"}
+#: Backends given only the problem in the null space of its equality rows
+#: (:func:`eliminated`): OSQP's ADMM stalls at its iteration limit, at any tolerance, when the
+#: equality rows and the active bounds leave a thin feasible set (measured on ``ctrqp bench
+#: qp``); on the reduced problem it converges in a few iterations. The other backends try the
+#: full problem first and the reduced one when that fails (Clarabel's interior point stops
+#: with InsufficientProgress on some such sets, and solves them reduced).
+ELIMINATE = {"osqp"}
 
 #: Backends that are given CSC matrices (they warn on, or convert, dense input).
 SPARSE = {"osqp", "clarabel", "scs", "qpalm", "piqp", "highs", "ecos", "gurobi", "mosek",
@@ -210,10 +212,9 @@ def eliminated(P, q, G, h, A, b, lb, ub) -> tuple[tuple, np.ndarray, np.ndarray]
     return reduced, x0, N
 
 
-def _backend(name: str, settings: dict, P, q, G, h, A, b, lb, ub):
-    """One backend call (qpsolvers' solution; ``x`` in the original variables); problems of
-    the backends in :data:`ELIMINATE` with equality rows are solved in their null space."""
-    reduce = name in ELIMINATE and A is not None and A.shape[0] > 0
+def _backend(name: str, settings: dict, reduce: bool, P, q, G, h, A, b, lb, ub):
+    """One backend call: qpsolvers' solution and its ``x`` in the original variables; with
+    ``reduce`` on the problem in the null space of the equality rows (:func:`eliminated`)."""
     if reduce:
         (P, q, G, h), x0, N = eliminated(P, q, G, h, A, b, lb, ub)
         A = b = lb = ub = None
@@ -232,37 +233,53 @@ def _backend(name: str, settings: dict, P, q, G, h, A, b, lb, ub):
     return sol, x0 + N @ np.asarray(sol.x, dtype=np.float64).reshape(-1)
 
 
+def _forms(name: str, A) -> tuple[bool, ...]:
+    """The forms a backend is tried on, in order (``True``: the null-space form): backends of
+    :data:`ELIMINATE` only on it, the others on the full problem, then on it."""
+    if A is None or A.shape[0] == 0:
+        return (False,)
+    return (True,) if name in ELIMINATE else (False, True)
+
+
+def _attempt(name: str, settings: dict, reduce: bool, problem: tuple,
+             feasibility_tol: float) -> tuple[np.ndarray | None, Attempt]:
+    """One try of a backend: its polished, checked answer (or ``None``) and the record."""
+    P, q, G, h, A, b, lb, ub = problem
+    label = f"{name} (null space)" if reduce and name not in ELIMINATE else name
+    t0 = time.perf_counter()
+    try:
+        sol, x = _backend(name, settings, reduce, *problem)
+    except Exception as exc:  # a backend's own error: the next one tries
+        return None, Attempt(label, f"raised {type(exc).__name__}: {exc}",
+                             time.perf_counter() - t0)
+    wall = time.perf_counter() - t0
+    x = None if x is None else np.asarray(x, dtype=np.float64).reshape(-1)
+    if x is None or x.shape != (P.shape[0],) or not np.all(np.isfinite(x)):
+        return None, Attempt(label, f"no solution ({_status(sol)})", wall)
+    x, polished = polish(P, q, G, h, A, b, lb, ub, x)
+    if not sol.found and not polished:  # an "almost solved" answer counts once polished
+        return None, Attempt(label, f"no solution ({_status(sol)})", wall)
+    excess = _excess(x, A, b, G, h, lb, ub)
+    if excess > feasibility_tol:
+        return None, Attempt(label, f"inaccurate ({_status(sol)}, violation {excess:.2g})",
+                             wall)
+    return x, Attempt(label, _status(sol), wall)
+
+
 def solve_qp(backends: Sequence[str], settings: dict[str, dict], P, q, G, h, A, b, lb, ub,
              feasibility_tol: float) -> tuple[np.ndarray | None, list[Attempt]]:
     """``min 1/2 x^T P x + q^T x`` s.t. ``A x = b``, ``G x <= h``, ``lb <= x <= ub`` with the
-    first backend of ``backends`` whose answer passes the feasibility check; ``(x, attempts)``
-    with ``x = None`` when none did."""
+    first backend of ``backends`` (on each of its :func:`_forms`) whose answer passes the
+    feasibility check; ``(x, attempts)`` with ``x = None`` when none did."""
     attempts: list[Attempt] = []
-    n = P.shape[0]
+    problem = (P, q, G, h, A, b, lb, ub)
     for name in backends:
-        t0 = time.perf_counter()
-        try:
-            sol, x = _backend(name, settings.get(name, {}), P, q, G, h, A, b, lb, ub)
-        except Exception as exc:  # a backend's own error: the next one tries
-            attempts.append(Attempt(name, f"raised {type(exc).__name__}: {exc}",
-                                    time.perf_counter() - t0))
-            continue
-        wall = time.perf_counter() - t0
-        x = None if x is None else np.asarray(x, dtype=np.float64).reshape(-1)
-        if x is None or x.shape != (n,) or not np.all(np.isfinite(x)):
-            attempts.append(Attempt(name, f"no solution ({_status(sol)})", wall))
-            continue
-        x, polished = polish(P, q, G, h, A, b, lb, ub, x)
-        if not sol.found and not polished:  # an "almost solved" answer counts once polished
-            attempts.append(Attempt(name, f"no solution ({_status(sol)})", wall))
-            continue
-        excess = _excess(x, A, b, G, h, lb, ub)
-        if excess > feasibility_tol:
-            attempts.append(Attempt(name, f"inaccurate ({_status(sol)}, violation "
-                                          f"{excess:.2g})", wall))
-            continue
-        attempts.append(Attempt(name, _status(sol), wall))
-        return x, attempts
+        for reduce in _forms(name, A):
+            x, attempt = _attempt(name, settings.get(name, {}), reduce, problem,
+                                  feasibility_tol)
+            attempts.append(attempt)
+            if x is not None:
+                return x, attempts
     return None, attempts
 
 
