@@ -295,3 +295,11 @@ def test_warm_up_compiles_every_kernel_a_run_uses():
                          text=True, timeout=900, cwd=ROOT)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_bench_flags_given_as_zero_are_passed():
+    from ctrqp.cli import build_parser
+    from ctrqp.cli.benchmarks import _given
+
+    args = build_parser().parse_args(["bench", "hessian", "--subset", "0", "--seed", "0"])
+    assert _given(args, "subset", "seed", "samples", "legacy") == {"subset": 0, "seed": 0}

@@ -8,10 +8,13 @@ import importlib
 import json
 import multiprocessing
 import time
+import warnings
 from collections.abc import Callable
 
 import numpy as np
 from tqdm import tqdm
+
+from ctrqp.errors import CtrqpWarning
 
 __all__ = ["codes", "emit", "module", "robot_of", "run_cases", "stats", "timed", "warm_up"]
 
@@ -83,13 +86,21 @@ def warm_up(baseline: str | None = None) -> None:
         module(pkg, "derivatives").kinematics_at(shape, hessians=True, points=[0.05])
 
 
+def _worker(baseline: str | None) -> None:
+    """A benchmark worker: ctrqp's warnings off (the honest sets hold unstable equilibria on
+    purpose; a benchmark reports times and counts, not each case), kernels warmed up."""
+    warnings.simplefilter("ignore", CtrqpWarning)
+    warm_up(baseline)
+
+
 def run_cases(fn, cases, workers: int, quiet: bool, desc: str, baseline: str | None = None):
-    """``fn`` over ``cases`` in order, on ``workers`` processes (each warmed up first)."""
+    """``fn`` over ``cases`` in order, on ``workers`` processes (each a :func:`_worker`)."""
     if workers <= 1:
-        warm_up(baseline)
-        return [fn(c) for c in tqdm(cases, desc=desc, disable=quiet)]
+        with warnings.catch_warnings():
+            _worker(baseline)
+            return [fn(c) for c in tqdm(cases, desc=desc, disable=quiet)]
     ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(workers, initializer=warm_up, initargs=(baseline,)) as pool:
+    with ctx.Pool(workers, initializer=_worker, initargs=(baseline,)) as pool:
         return list(tqdm(pool.imap(fn, cases, chunksize=max(1, len(cases) // (20 * workers))),
                          total=len(cases), desc=desc, disable=quiet))
 

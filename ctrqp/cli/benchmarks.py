@@ -25,7 +25,8 @@ __all__ = [
 def _given(args, *names: str) -> dict:
     """The flags among ``names`` that were given (switches: only when set), as keyword
     arguments."""
-    return {n: getattr(args, n) for n in names if getattr(args, n, None) not in (None, False)}
+    given = {n: getattr(args, n, None) for n in names}
+    return {n: v for n, v in given.items() if v is not None and v is not False}  # 0 is given
 
 
 def _start(args) -> None:
