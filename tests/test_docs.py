@@ -153,12 +153,12 @@ def test_api_pages_cover_every_module():
     assert documented - modules == set()
 
 
-@pytest.mark.parametrize("name", figures.SCENARIOS)
+@pytest.mark.parametrize("name", [*figures.SCENARIOS, *figures.MAPS])
 def test_scenario_figures_and_commands(name):
     cmd = figures.command(name)
     assert (ROOT / cmd[2]).exists() and (ROOT / cmd[-1]).exists()
     assert (ROOT / cmd[-1]).stat().st_size < 400_000
-    page = (DOCS / "scenarios.rst").read_text()
+    page = (DOCS / ("maps.rst" if name in figures.MAPS else "scenarios.rst")).read_text()
     assert " ".join(cmd) in page and f".. image:: figures/{name}.png" in page
 
 
