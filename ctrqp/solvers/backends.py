@@ -28,22 +28,13 @@ __all__ = ["DEFAULT_SETTINGS", "ELIMINATE", "PREFERRED_BACKENDS", "Attempt", "ch
 PREFERRED_BACKENDS = ("daqp", "proxqp", "quadprog", "osqp", "clarabel")
 
 
-def _osqp_settings() -> dict:
-    try:
-        import osqp
-
-        major = int(str(osqp.__version__).split(".")[0])
-    except Exception:  # pragma: no cover - osqp missing or odd version string
-        major = 1
-    polish = "polishing" if major >= 1 else "polish"
-    return {"eps_abs": 1e-9, "eps_rel": 0.0, polish: True, "max_iter": 100_000,
-            "eps_prim_inf": 1e-9, "eps_dual_inf": 1e-9}
-
-
 #: Settings ctrqp passes to each backend (tight tolerances; the defaults of OSQP and
-#: ProxQP are ~1e-3 / 1e-5 accurate). Entries given to ``QP(settings=...)`` override them.
+#: ProxQP are ~1e-3 / 1e-5 accurate; OSQP's own polishing stays off: :func:`polish` does it
+#: for every backend, and OSQP prints a line on stdout whenever no row is active). Entries
+#: given to ``QP(settings=...)`` override them.
 DEFAULT_SETTINGS: dict[str, dict] = {
-    "osqp": _osqp_settings(),
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 100_000, "eps_prim_inf": 1e-9,
+             "eps_dual_inf": 1e-9},
     "proxqp": {"eps_abs": 1e-10, "eps_rel": 0.0, "max_iter": 10_000},
     "clarabel": {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11,
                  "tol_ktratio": 1e-9, "max_iter": 500},
