@@ -193,6 +193,19 @@ def test_a_lost_local_worker_is_replaced_and_no_chunk_is_lost(robot):
     _assert_same(ref, out)
 
 
+def test_an_engine_passed_in_is_reused_and_left_open(robot):
+    rows = cb.Samples(robot, 2 * SEGMENT, seed=3)
+    engine = cb.LocalEngine(2)
+    try:
+        first = cb.evaluate(robot, rows, engine=engine, progress=False, chunk=SEGMENT)
+        pids = engine.pids()
+        second = cb.evaluate(robot, rows, engine=engine, progress=False, chunk=SEGMENT)
+        assert len(pids) == 2 and engine.pids() == pids  # the same workers, still running
+    finally:
+        engine.close()
+    _assert_same(first, second)
+
+
 def test_statuses_are_documented():
     assert len(st.STATUS_NAMES) == st.NOT_RUN + 1
     for name in st.STATUS_NAMES:

@@ -21,11 +21,13 @@ cluster (issue 13).
 * map files: :mod:`ctrqp.batch.spec` (``ctrqp map FILE.toml``).
 """
 
+from ctrqp.batch.engines import LocalEngine, SerialEngine
 from ctrqp.batch.inputs import SEGMENT, Grid, Samples
 from ctrqp.batch.quantities import QUANTITIES, Quantity
 from ctrqp.batch.runner import chunk_size, evaluate, resolve_engine, stream
 from ctrqp.batch.sinks import read_output
 from ctrqp.batch.status import STATUS_NAMES
 
-__all__ = ["QUANTITIES", "SEGMENT", "STATUS_NAMES", "Grid", "Quantity", "Samples",
-           "chunk_size", "evaluate", "read_output", "resolve_engine", "stream"]
+__all__ = ["QUANTITIES", "SEGMENT", "STATUS_NAMES", "Grid", "LocalEngine", "Quantity",
+           "Samples", "SerialEngine", "chunk_size", "evaluate", "read_output", "resolve_engine",
+           "stream"]
