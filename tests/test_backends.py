@@ -78,3 +78,21 @@ def test_equalities_that_fix_the_point():
     x, attempts = solve_qp(["osqp"], DEFAULT_SETTINGS, np.eye(4), np.zeros(4), None, None,
                            *inconsistent, None, None, 1e-9)
     assert x is None and attempts[-1].backend == "osqp"
+
+
+def test_proxqp_on_a_problem_it_called_infeasible():
+    """A problem of ``ctrqp bench qp`` (seed 1, the 45th) that ProxQP, through qpsolvers with
+    its default infeasibility tolerance, declares primal infeasible although an elastic LP
+    (and every other backend) solves it; called directly with ``eps_primal_inf = 1e-8`` it
+    agrees with the active-set answer."""
+    if "proxqp" not in qpsolvers.available_solvers:
+        pytest.skip("proxqp not installed")
+    data = np.load(DATA / "proxqp_false_infeasible.npz")
+    args = [data[k] for k in ("P", "q", "G", "h", "A", "b", "lb", "ub")]
+    x_ref, _ = solve_qp(["daqp"], DEFAULT_SETTINGS, *args, 1e-9)
+    x, attempts = solve_qp(["proxqp"], DEFAULT_SETTINGS, *args, 1e-9)
+    assert x is not None and attempts[0].backend == "proxqp", attempts
+    np.testing.assert_allclose(x, x_ref, rtol=1e-7, atol=1e-9)
+    default = {k: v for k, v in DEFAULT_SETTINGS["proxqp"].items() if "_inf" not in k}
+    assert not qpsolvers.solve_problem(qpsolvers.Problem(*args), solver="proxqp",
+                                       **default).found  # the reason for the direct call

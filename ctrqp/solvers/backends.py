@@ -35,7 +35,8 @@ PREFERRED_BACKENDS = ("daqp", "proxqp", "quadprog", "osqp", "clarabel")
 DEFAULT_SETTINGS: dict[str, dict] = {
     "osqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 100_000, "eps_prim_inf": 1e-9,
              "eps_dual_inf": 1e-9},
-    "proxqp": {"eps_abs": 1e-10, "eps_rel": 0.0, "max_iter": 10_000},
+    "proxqp": {"eps_abs": 1e-10, "eps_rel": 0.0, "max_iter": 10_000, "eps_primal_inf": 1e-8,
+               "eps_dual_inf": 1e-8},
     "clarabel": {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11,
                  "tol_ktratio": 1e-9, "max_iter": 500},
     "daqp": {"primal_tol": 1e-10},
@@ -203,6 +204,29 @@ def eliminated(P, q, G, h, A, b, lb, ub) -> tuple[tuple, np.ndarray, np.ndarray]
     return reduced, x0, N
 
 
+def _proxqp(settings: dict, P, q, G, h, A, b, lb, ub) -> qpsolvers.Solution:
+    """ProxQP's dense solver called directly: ``settings`` are attributes of its settings
+    object. qpsolvers does not pass the infeasibility tolerances ``eps_primal_inf`` /
+    ``eps_dual_inf``, and at ProxQP's default (1e-4) it declared 2 of 195 feasible problems
+    of ``ctrqp bench qp --seed 1`` primal infeasible."""
+    import proxsuite
+
+    n = P.shape[0]
+    C, d = _all_rows(G, h, lb, ub, n)
+    Aeq = None if A is None or A.shape[0] == 0 else np.asarray(A)
+    solver = proxsuite.proxqp.dense.QP(n, 0 if Aeq is None else Aeq.shape[0], C.shape[0])
+    for key, value in settings.items():
+        setattr(solver.settings, key, value)
+    solver.init(np.asarray(P), q, Aeq, None if Aeq is None else b,
+                C if C.shape[0] else None, np.full(d.shape, -np.inf) if d.size else None,
+                d if d.size else None)
+    solver.solve()
+    status = solver.results.info.status
+    found = status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+    return qpsolvers.Solution(qpsolvers.Problem(P, q), found=found,
+                              x=solver.results.x.copy(), extras={"status": status})
+
+
 def _backend(name: str, settings: dict, reduce: bool, P, q, G, h, A, b, lb, ub):
     """One backend call: qpsolvers' solution and its ``x`` in the original variables; with
     ``reduce`` on the problem in the null space of the equality rows (:func:`eliminated`)."""
@@ -213,12 +237,15 @@ def _backend(name: str, settings: dict, reduce: bool, P, q, G, h, A, b, lb, ub):
             G = h = None
         if N.shape[1] == 0:  # the equality rows fix x: nothing left to optimise
             return qpsolvers.Solution(qpsolvers.Problem(P, q), found=True, x=x0), x0
-    mat = sp.csc_matrix if name in SPARSE else np.asarray
-    problem = qpsolvers.Problem(mat(P), q, None if G is None else mat(G), h,
-                                None if A is None else mat(A), b, lb, ub)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sol = qpsolvers.solve_problem(problem, solver=name, **settings)
+    if name == "proxqp":
+        sol = _proxqp(settings, P, q, G, h, A, b, lb, ub)
+    else:
+        mat = sp.csc_matrix if name in SPARSE else np.asarray
+        problem = qpsolvers.Problem(mat(P), q, None if G is None else mat(G), h,
+                                    None if A is None else mat(A), b, lb, ub)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sol = qpsolvers.solve_problem(problem, solver=name, **settings)
     if sol.x is None or not reduce:
         return sol, sol.x
     return sol, x0 + N @ np.asarray(sol.x, dtype=np.float64).reshape(-1)
