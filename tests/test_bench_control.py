@@ -64,7 +64,7 @@ def test_perturbed_cases_start_at_their_loaded_tip():
     first_step = np.linalg.norm(base.trajectory.points[0] - base.tip0)  # 15 mm / 20 points
     for tier in scenarios.TIERS:
         for case in range(3):
-            scn, _ = scenarios._draw("load", tier, 0, case)
+            scn, _ = scenarios.draw("load", tier, 0, case)
             tip = scn.robot.solve(scn.q0, scn.wrench).tip_position
             np.testing.assert_allclose(scn.tip0, tip, atol=1e-12)
             assert np.linalg.norm(scn.trajectory.points[0] - tip) <= 1.5 * first_step + 1e-12

@@ -46,7 +46,7 @@ from ctrqp.errors import CtrqpError
 from ctrqp.scenario import ControllerSpec, Scenario, TaskSpec, load_scenario
 from ctrqp.scene import Cuboid, PointCloud, Trajectory, clearance
 
-__all__ = ["FEASIBLE_ERROR", "PAPER_METRIC", "SCENARIOS", "TIERS", "bench_scenarios",
+__all__ = ["FEASIBLE_ERROR", "PAPER_METRIC", "SCENARIOS", "TIERS", "bench_scenarios", "draw",
            "perturbed", "summarise"]
 
 TASKS = Path(__file__).resolve().parents[2] / "tasks"
@@ -150,7 +150,9 @@ def with_barrier(scn: Scenario) -> Scenario:
     return dataclasses.replace(scn, tasks=tuple(tasks), controllers=(*scn.controllers, barrier))
 
 
-def _draw(name: str, tier: str, seed: int, case: int) -> tuple[Scenario, int]:
+def draw(name: str, tier: str, seed: int, case: int) -> tuple[Scenario, int]:
+    """Case ``case`` of scenario ``name`` at ``tier`` for ``seed`` (the benchmark's own draw)
+    and how many draws it took."""
     base = load_scenario(TASKS / f"{name}.toml")
     if base.obstacles:
         base = with_barrier(base)
@@ -165,7 +167,7 @@ def _draw(name: str, tier: str, seed: int, case: int) -> tuple[Scenario, int]:
 def _case(args) -> dict:
     """Run one case with every controller of its file; a JSON-ready record."""
     name, tier, seed, case = args
-    scn, draws = _draw(name, tier, seed, case)
+    scn, draws = draw(name, tier, seed, case)
     record: dict = {"scenario": name, "tier": tier, "seed": seed, "case": case,
                     "draws": draws, "q0": scn.q0.tolist(), "controllers": {}}
     for c in scn.controllers:
