@@ -68,3 +68,20 @@ def test_perturbed_cases_start_at_their_loaded_tip():
             tip = scn.robot.solve(scn.q0, scn.wrench).tip_position
             np.testing.assert_allclose(scn.tip0, tip, atol=1e-12)
             assert np.linalg.norm(scn.trajectory.points[0] - tip) <= 1.5 * first_step + 1e-12
+
+
+def test_barrier_layouts_example(tmp_path):
+    import importlib.util
+
+    path = scenarios.TASKS.parent / "examples" / "barrier_layouts.py"
+    spec = importlib.util.spec_from_file_location("barrier_layouts", path)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    runs = example.run(2)
+    assert [r["case"] for r in runs] == [0, 1]
+    for r in runs:
+        m = r["results"]["qp-barrier"].metrics()
+        assert r["results"]["qp-barrier"].completed and m["min_obstacle_distance"] > 0.0
+    fig = example.figure(runs)
+    assert [ax.get_title() for ax in fig.axes][:2] == [
+        "(A) smallest clearance (below 0: inside)", "(B) largest position error"]
