@@ -24,12 +24,14 @@ CONTROLLERS = ("qp", "qp-barrier")
 
 
 def run(cases: int) -> list[dict]:
-    """Every case run with both controllers: ``{"case", "scenario", "results"}``."""
+    """Every case run with both controllers: ``{"case", "scenario", "results", "metrics"}``
+    (results and their metrics by controller)."""
     out = []
     for k in range(cases):
         scn, _ = draw("obstacle", "mild", 0, k)
         results = {c: scn.run(c, raise_on_failure=False) for c in CONTROLLERS}
-        out.append({"case": k, "scenario": scn, "results": results})
+        out.append({"case": k, "scenario": scn, "results": results,
+                    "metrics": {c: r.metrics() for c, r in results.items()}})
     return out
 
 
@@ -43,7 +45,7 @@ def figure(runs: list[dict]):
     axes = fig.subplots(1, 2)
     cases = np.array([r["case"] for r in runs])
     for j, c in enumerate(CONTROLLERS):
-        m = [r["results"][c].metrics() for r in runs]
+        m = [r["metrics"][c] for r in runs]
         x = cases + (j - 0.5) * 0.4
         axes[0].bar(x, [1e3 * v["min_obstacle_distance"] for v in m], width=0.4, label=c)
         axes[1].bar(x, [1e3 * v["max_position_error"] for v in m], width=0.4, label=c)
@@ -72,13 +74,12 @@ def main() -> None:
     runs = run(args.cases)
     print(f"{'case':>4}" + "".join(f"{c + ' clearance':>24}{'max err':>10}" for c in CONTROLLERS))
     for r in runs:
-        m = {c: r["results"][c].metrics() for c in CONTROLLERS}
-        cells = [(1e3 * m[c]["min_obstacle_distance"], 1e3 * m[c]["max_position_error"])
-                 for c in CONTROLLERS]
+        cells = [(1e3 * r["metrics"][c]["min_obstacle_distance"],
+                  1e3 * r["metrics"][c]["max_position_error"]) for c in CONTROLLERS]
         print(f"{r['case']:>4}" + "".join(f"{d:>21.3f} mm{e:>7.3f} mm" for d, e in cells))
     print("wrote", save_figure(figure(runs), args.plot))
     if args.case_plot:
-        worst = min(runs, key=lambda r: r["results"]["qp"].metrics()["min_obstacle_distance"])
+        worst = min(runs, key=lambda r: r["metrics"]["qp"]["min_obstacle_distance"])
         fig = plot_comparison(worst["results"], obstacles=worst["scenario"].obstacles,
                               title=f"obstacle, perturbed case {worst['case']}")
         print("wrote", save_figure(fig, args.case_plot))

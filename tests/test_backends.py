@@ -42,6 +42,15 @@ def test_eliminated_problem_has_the_same_optimum():
         np.testing.assert_allclose(x0 + N @ z, x_ref, rtol=1e-8, atol=1e-10)
 
 
+def _stored(name: str) -> tuple[list[np.ndarray], np.ndarray]:
+    """The QP stored as ``tests/data/<name>.npz`` (``P, q, G, h, A, b, lb, ub``) and daqp's
+    answer to it."""
+    data = np.load(DATA / f"{name}.npz")
+    args = [data[k] for k in ("P", "q", "G", "h", "A", "b", "lb", "ub")]
+    x_ref, _ = solve_qp(["daqp"], DEFAULT_SETTINGS, *args, 1e-9)
+    return args, x_ref
+
+
 def test_osqp_on_a_thin_feasible_set():
     """A problem of ``ctrqp bench qp`` (seed 0, the third): tip rows, joint-limit weights up to
     5e5, a velocity bound and an obstacle row active at the optimum. OSQP on the full form
@@ -49,9 +58,7 @@ def test_osqp_on_a_thin_feasible_set():
     the active-set answer."""
     if "osqp" not in qpsolvers.available_solvers:
         pytest.skip("osqp not installed")
-    data = np.load(DATA / "osqp_stall.npz")
-    args = [data[k] for k in ("P", "q", "G", "h", "A", "b", "lb", "ub")]
-    x_ref, _ = solve_qp(["daqp"], DEFAULT_SETTINGS, *args, 1e-9)
+    args, x_ref = _stored("osqp_stall")
     x, attempts = solve_qp(["osqp"], DEFAULT_SETTINGS, *args, 1e-9)
     assert x is not None, attempts
     np.testing.assert_allclose(x, x_ref, rtol=1e-8, atol=1e-9)
@@ -87,9 +94,7 @@ def test_proxqp_on_a_problem_it_called_infeasible():
     agrees with the active-set answer."""
     if "proxqp" not in qpsolvers.available_solvers:
         pytest.skip("proxqp not installed")
-    data = np.load(DATA / "proxqp_false_infeasible.npz")
-    args = [data[k] for k in ("P", "q", "G", "h", "A", "b", "lb", "ub")]
-    x_ref, _ = solve_qp(["daqp"], DEFAULT_SETTINGS, *args, 1e-9)
+    args, x_ref = _stored("proxqp_false_infeasible")
     x, attempts = solve_qp(["proxqp"], DEFAULT_SETTINGS, *args, 1e-9)
     assert x is not None and attempts[0].backend == "proxqp", attempts
     np.testing.assert_allclose(x, x_ref, rtol=1e-7, atol=1e-9)

@@ -80,7 +80,7 @@ def test_barrier_layouts_example(tmp_path):
     runs = example.run(2)
     assert [r["case"] for r in runs] == [0, 1]
     for r in runs:
-        m = r["results"]["qp-barrier"].metrics()
+        m = r["metrics"]["qp-barrier"]
         assert r["results"]["qp-barrier"].completed and m["min_obstacle_distance"] > 0.0
     fig = example.figure(runs)
     assert [ax.get_title() for ax in fig.axes][:2] == [

@@ -4,6 +4,8 @@ from either side, and where two kinks meet the loop slides along both."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,7 @@ from ctrqp.joint_space import Kinks
 from ctrqp.robot import paper_robot
 from ctrqp.scenario import load_scenario
 
-ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _on_kink(robot, k: int, rng) -> np.ndarray:
