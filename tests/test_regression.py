@@ -1,6 +1,6 @@
 """The shipped task files run exactly as recorded in ``tests/data/regression.json``.
 
-A refactor must not change a number: every recorded array matches to 1e-12 (absolute, SI
+A refactor must not change a number: every recorded array matches to ``ATOL`` (absolute, SI
 units). A change that is meant to change a controller's numbers regenerates the file with
 ``python tests/regression.py`` and says so in its commit.
 """
@@ -17,6 +17,12 @@ try:
 except ImportError:  # tests/ imported as a package
     from tests.regression import DATA, FIELDS, capture
 
+ATOL = 1e-9
+"""Tolerance of the comparison. The numba kernels are compiled for the host CPU, and its vector
+width changes the rounding (on an AMD EPYC without AVX-512 the file recorded on an AVX-512
+machine differs by up to 3e-11 after the closed loops amplify it); a change of a controller's
+numbers is many orders larger."""
+
 RECORDED = json.loads(DATA.read_text())
 CASES = [(name, c) for name, runs in RECORDED.items() for c in runs]
 
@@ -30,4 +36,4 @@ def test_shipped_file_runs_as_recorded(name, controller):
     assert got["completed"] == expected["completed"]
     for key in FIELDS:
         np.testing.assert_allclose(np.asarray(got[key], float), np.asarray(expected[key], float),
-                                   rtol=0, atol=1e-12, err_msg=f"{name}/{controller}: {key}")
+                                   rtol=0, atol=ATOL, err_msg=f"{name}/{controller}: {key}")
