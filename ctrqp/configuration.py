@@ -42,13 +42,21 @@ class Configuration:
     without it the solve is cold (see :mod:`ctrqp.mechanics.shooting`). Raises
     :class:`~ctrqp.errors.ConfigurationError` for an invalid ``q`` or wrench and
     :class:`~ctrqp.errors.ConvergenceError` when there is no equilibrium.
+
+    ``check_stability`` (default): an elastically unstable equilibrium raises an
+    :class:`~ctrqp.errors.UnstableEquilibriumWarning` at construction. Without it (a control
+    loop that records the stability itself, and the configurations derived from it) the
+    Jacobi test waits until it is asked for, and where the kinematics came first it is read
+    from their first-order pass (no integration of its own).
     """
 
     def __init__(self, robot: RobotDescription, q: ArrayLike,
                  wrench: ArrayLike | None = None, *,
-                 guess: Shape | None = None) -> None:
+                 guess: Shape | None = None, check_stability: bool = True) -> None:
         self.robot = robot
-        self.shape: Shape = solve_shape(robot, q, wrench, guess=guess)
+        self.check_stability = check_stability
+        self.shape: Shape = solve_shape(robot, q, wrench, guess=guess,
+                                        check_stability=check_stability)
         self._cache: list[Kinematics] = []
 
     def __repr__(self) -> str:
@@ -105,11 +113,13 @@ class Configuration:
         except ConfigurationError as exc:
             raise ConfigurationError(f"the step q + qdot dt leaves the joint space: {exc}"
                                      ) from None
-        return Configuration(self.robot, q_new, self.wrench, guess=self.shape)
+        return Configuration(self.robot, q_new, self.wrench, guess=self.shape,
+                             check_stability=self.check_stability)
 
     def with_wrench(self, wrench: ArrayLike | None) -> Configuration:
         """The same joints under another tip wrench, warm-started from this shape."""
-        return Configuration(self.robot, self.q, wrench, guess=self.shape)
+        return Configuration(self.robot, self.q, wrench, guess=self.shape,
+                             check_stability=self.check_stability)
 
 
 def _covers(have: np.ndarray, wanted: list[float]) -> bool:

@@ -284,7 +284,7 @@ def simulate(robot: RobotDescription, q0, trajectory: Trajectory | np.ndarray,
         warnings.simplefilter("ignore", UnstableEquilibriumWarning)
         warnings.simplefilter("ignore", CompressiveLoadWarning)
         try:
-            cfg = Configuration(robot, q0, w)
+            cfg = Configuration(robot, q0, w, check_stability=False)  # recorded per step
         except CtrqpError as exc:
             return fail(0, f"the start configuration has no equilibrium: {exc}", exc)
         rec.start_at(cfg)

@@ -244,13 +244,20 @@ def kinematics(robot, q, wrench=None, *, hessians: bool = False,
 
 def kinematics_at(shape: Shape, *, hessians: bool = False,
                   points: Sequence[float] | None = None) -> Kinematics:
-    """Derivative propagation at an already solved ``shape``."""
+    """Derivative propagation at an already solved ``shape``. Where the shape's Jacobi test
+    is not computed yet, the first-order pass keeps its Jacobi fields for it
+    (:meth:`Shape.with_fields`)."""
     robot = shape.robot
     tp, max_step = robot.tube_table, robot.max_step
+    fields = 1 + robot.dof + 6  # the first column along y_u(0) in pass 1
 
     def integrate(S1, R, pts):
-        Y, b, Yp, _, evals = core.evaluate(tp, shape.q, shape.wrench, shape.y_u0, S1, R, pts,
-                                           max_step)
+        record = R == 0 and shape.untested
+        Y, b, Yp, path, evals, nodes = core.evaluate_nodes(
+            tp, shape.q, shape.wrench, shape.y_u0, S1, R, pts, max_step, record)
+        if record:
+            shape.with_fields(np.ascontiguousarray(path[:, 0]), nodes, fields,
+                              np.ascontiguousarray(b[:, fields:]))
         return Y, b, Yp, evals
 
     return propagate(shape, integrate, hessians=hessians, points=points)

@@ -151,7 +151,7 @@ def test_chord_with_broyden_updates_reaches_the_newton_solution():
     tp = robot.tube_table
     q0 = robot.q_from([1.0, -0.5, 2.5], [0.0312, 0.0347, 0.0523])
     w = np.array([0.05, -0.1, -0.2, 1e-3, 0.0, -1e-3])
-    yu0, res0, _, B, _, _, ok0 = core.newton(tp, q0, w, np.zeros(5), robot.max_step, 1e-10, 30,
+    yu0, res0, _, B, _, _, ok0, _ = core.newton(tp, q0, w, np.zeros(5), robot.max_step, 1e-10, 30,
                                              20)
     assert ok0 and res0 <= 1e-10
     q1 = q0 + np.array([0.01, -5e-4, -0.0075, 7.5e-4, 0.005, 2.5e-4])

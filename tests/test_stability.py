@@ -12,7 +12,7 @@ import scipy.integrate
 import scipy.optimize
 
 from ctrqp.errors import CompressiveLoadWarning, ConvergenceError, UnstableEquilibriumWarning
-from ctrqp.mechanics import core, stability
+from ctrqp.mechanics import conjugate, core, stability
 from ctrqp.mechanics.shooting import find_equilibria, solve_shape
 from ctrqp.robot import Robot, Tube, paper_robot
 
@@ -232,6 +232,58 @@ def test_count_does_not_depend_on_the_sampling(robot):
     assert unstable > 0  # the set has unstable equilibria of the paper robot
 
 
+def test_grid_node_samples_give_the_side_step_counts(robot):
+    """The default test samples the Jacobi fields at the integrator's grid nodes; sampling at
+    evenly spaced side steps between them (the way it was computed before) counts the same and
+    gives the same measure, on random loaded and unloaded equilibria; a grid too coarse for
+    phase steps asked for falls back to the side steps."""
+    rng = np.random.default_rng(5)
+    tp = robot.tube_table
+    checked = 0
+    for k in range(30):
+        q = robot.random_q(rng)
+        w = np.zeros(6) if k % 2 else np.r_[rng.uniform(-0.25, 0.25, 3), np.zeros(3)]
+        try:
+            shape = quiet_solve(robot, q, w)
+        except ConvergenceError:
+            continue
+        args = (tp, shape.q, shape.wrench, shape.y_u0, robot.max_step)
+        _, b, _, path, _, nodes = core.evaluate_nodes(*args[:4], core.unknown_seeds(robot.n), 0,
+                                                      np.zeros(0), robot.max_step, True)
+        s, Bu = np.ascontiguousarray(path[:, 0]), np.ascontiguousarray(b[:, 1:])
+        node = conjugate.node_count(*args[:3], s, nodes, 1, Bu, conjugate.MAX_PHASE_STEP)
+        side = conjugate.side_count(*args, conjugate.SAMPLES, conjugate.MAX_PHASE_STEP)
+        assert node[0] >= 0  # the grid was fine enough
+        assert node[:2] == side[:2] and node[2] == side[2]
+        assert conjugate.jacobi_count(*args, 0, conjugate.MAX_PHASE_STEP)[:3] == node[:3]
+        fine = conjugate.node_count(*args[:3], s, nodes, 1, Bu, 1e-3)
+        assert fine[0] == -1  # phase steps of 1e-3 need samples between the nodes
+        assert conjugate.jacobi_count_at(*args, 1e-3, s, nodes, 1, Bu)[:3] == (
+            conjugate.side_count(*args, conjugate.SAMPLES, 1e-3)[:3])
+        checked += 1
+    assert checked >= 20
+
+
+def test_newton_fields_give_the_test_without_an_integration(robot, smooth_configs):
+    """A shape that Newton finished keeps the Jacobi fields of its last integration, and the
+    test from them equals the test computed afresh (bit for bit)."""
+    for alpha, gamma in smooth_configs:
+        shape = solve_shape(robot, robot.q_from(alpha, gamma), LOADS[1], check_stability=False,
+                            prefer_stable=False)
+        assert shape.method in ("newton", "continuation") and shape._fields
+        fresh = stability.elastic_stability(shape)
+        assert shape.jacobi_test == fresh and not shape._fields
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_det_phase_is_the_argument_of_the_determinant(seed):
+    rng = np.random.default_rng(seed)
+    X, P = rng.normal(size=(2, 5, 5))
+    d = np.linalg.det(X + 1j * P)
+    phase = conjugate.det_phase(X, P)
+    assert np.exp(1j * phase) == pytest.approx(d / abs(d), abs=1e-12)
+
+
 # ----------------------------------------------------------------- energy and the equilibria
 def elastic_energy(shape):
     """Elastic energy of an unloaded shape: bending and torsion of the exposed tubes (midpoint
@@ -435,6 +487,30 @@ def test_kinematics_and_configuration_carry_the_measure_and_its_gradient():
     with_it = cfg.kinematics(stability=True)  # completes the cached entry
     assert with_it.hessians and with_it.stability == pytest.approx(test.value, rel=1e-12)
     assert cfg.kinematics(stability=True) is with_it
+
+
+def test_a_loop_configuration_reads_its_test_from_the_kinematics(robot, smooth_configs):
+    """Without ``check_stability`` (the control loop's configurations, and those derived from
+    them) the test waits; after the kinematics it comes from their first-order pass, with the
+    index and the measure (to rounding) of the test computed afresh."""
+    from ctrqp import Configuration
+
+    rng = np.random.default_rng(3)
+    for (alpha, gamma), w in zip(smooth_configs, [*LOADS[:2]] * len(smooth_configs),
+                                 strict=False):
+        cfg = Configuration(robot, robot.q_from(alpha, gamma), w, check_stability=False)
+        qdot = rng.uniform(-1.0, 1.0, robot.dof) * np.tile([0.02, 2e-4], robot.n)
+        nxt = cfg.integrate(qdot, 0.5)
+        assert not nxt.check_stability and not nxt.shape._jacobi  # not tested yet
+        nxt.kinematics(hessians=True)
+        assert not nxt.shape.untested
+        test, fresh = nxt.shape.jacobi_test, stability.elastic_stability(nxt.shape)
+        assert (test.index, test.conjugate) == (fresh.index, fresh.conjugate)
+        assert test.value == pytest.approx(fresh.value, rel=1e-10)
+        tested = Configuration(robot, nxt.q, w)  # the default: tested at once
+        assert tested.shape._jacobi and not tested.shape._fields
+        tested.kinematics()
+        assert not tested.shape._fields  # nothing kept for a test already done
 
 
 def test_robot_equilibria_lists_the_stable_ones_first():

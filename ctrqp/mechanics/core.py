@@ -402,7 +402,7 @@ def rk_step(T, F, A, b, y, out, h, g, tp, present, curved, M, R, stages, sp):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
+def integrate(tp, q, T, points, max_step, M, R, Ypts, path, nodes):
     """Integrate the jets from ``s = 0`` to the tip (fixed steps of :data:`TABLEAU`, see
     :func:`segment_steps`).
 
@@ -411,8 +411,10 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
     (rows ``[s, y...]``, see :func:`path_rows`) and the jets at each body point (fixed arc
     lengths ``points``, ascending) into ``Ypts``. A body point is reached by a side step
     from the grid node before it, of length ``s_j - s_node`` (a jet: the node moves with
-    beta), so body points never change the grid or the tip values. Returns
-    ``(row of the tip state in T, RHS evaluations, path rows used)``.
+    beta), so body points never change the grid or the tip values. Where ``nodes`` has rows
+    (as many as ``path``), the jets of the state at every grid node go there too (row ``k`` at
+    the arc length ``path[k, 0]``). Returns ``(row of the tip state in T, RHS evaluations,
+    path rows used)``.
     """
     n = tp.shape[0]
     NS = state_size(n)
@@ -430,6 +432,9 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
     path[0, 0] = 0.0
     for r in range(NS):
         path[0, 1 + r] = T[y + r, 0]
+    record = nodes.shape[0] > 0
+    if record:
+        _copy_state(T, y, nodes, 0)
     evals = 0
     nxt = 0  # next body point
     nseg = s_dep.shape[0]
@@ -445,9 +450,7 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
                               points[nxt] - s_now)
                 rk_step(T, F, A, b, y, yp, 1.0, g, tp, present, curved, M, R, stages, sp)
                 evals += STAGES
-                for r in range(NS):
-                    for k in range(T.shape[1]):
-                        Ypts[nxt, r, k] = T[yp + r, k]
+                _copy_state(T, yp, Ypts, nxt)
                 nxt += 1
             moving_length(T, lj, s_dep[g], -1.0, e_dep[g], 1.0, nominal[g])
             rk_step(T, F, A, b, y, y, h, g, tp, present, curved, M, R, stages, sp)
@@ -458,7 +461,17 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path):
                 path[row, 0] = s_now
                 for r in range(NS):
                     path[row, 1 + r] = T[y + r, 0]
+                if record:
+                    _copy_state(T, y, nodes, row)
     return y, evals, row + 1
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _copy_state(T, y, out, k):
+    """``out[k] = T[y:y + NS]``: the jets of the state starting at row ``y``."""
+    for r in range(out.shape[1]):
+        for c in range(T.shape[1]):
+            out[k, r, c] = T[y + r, c]
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -530,18 +543,28 @@ def path_rows(tp, q, max_step):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def evaluate(tp, q, w, yu, S1, R, points, max_step):
+def evaluate_nodes(tp, q, w, yu, S1, R, points, max_step, record):
     """One integration with inputs seeded by ``S1`` (first order) and second order for the
     pairs of the first ``R`` directions, body points at the ascending arc lengths ``points``:
-    returns ``(Y_tip, b, Y_points, path, evals)``."""
+    returns ``(Y_tip, b, Y_points, path, evals, nodes)``, ``nodes`` the jets at the grid
+    nodes (the rows of ``path``) with ``record``, else empty."""
     n = tp.shape[0]
     M = S1.shape[1]
     T = input_jets(q, w, yu, S1, R)
     Ypts = np.zeros((points.shape[0], state_size(n), T.shape[1]))
-    path = np.empty((path_rows(tp, q, max_step), 1 + state_size(n)))
-    y, evals, rows = integrate(tp, q, T, points, max_step, M, R, Ypts, path)
+    rows = path_rows(tp, q, max_step)
+    path = np.empty((rows, 1 + state_size(n)))
+    nodes = np.zeros((rows if record else 0, state_size(n), T.shape[1]))
+    y, evals, used = integrate(tp, q, T, points, max_step, M, R, Ypts, path, nodes)
     b = boundary(T, y, tp, M, R)
-    return T[y:y + state_size(n)].copy(), b, Ypts, path[:rows], evals
+    return T[y:y + state_size(n)].copy(), b, Ypts, path[:used], evals, nodes[:used]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def evaluate(tp, q, w, yu, S1, R, points, max_step):
+    """:func:`evaluate_nodes` without the node jets: ``(Y_tip, b, Y_points, path, evals)``."""
+    Y, b, Ypts, path, evals, _ = evaluate_nodes(tp, q, w, yu, S1, R, points, max_step, False)
+    return Y, b, Ypts, path, evals
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -554,9 +577,11 @@ def unknown_seeds(n):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def boundary_residual(tp, q, w, yu, S1, points, max_step):
-    """Residual ``b``, ``B_u = d b / d y_u(0)``, max-norm and squared 2-norm (``inf`` on NaN)."""
-    _, b, _, path, evals = evaluate(tp, q, w, yu, S1, 0, points, max_step)
+def boundary_residual(tp, q, w, yu, S1, points, max_step, record=False):
+    """Residual ``b``, ``B_u = d b / d y_u(0)``, max-norm and squared 2-norm (``inf`` on NaN),
+    path, RHS evaluations and (with ``record``) the jets at the grid nodes
+    (:func:`evaluate_nodes`)."""
+    _, b, _, path, evals, nodes = evaluate_nodes(tp, q, w, yu, S1, 0, points, max_step, record)
     r = b[:, 0].copy()
     Bu = b[:, 1:].copy()
     norm = 0.0
@@ -564,14 +589,14 @@ def boundary_residual(tp, q, w, yu, S1, points, max_step):
     for k in range(r.shape[0]):
         a = abs(r[k])
         if not a <= 1e300:  # NaN or inf
-            return r, Bu, np.inf, np.inf, path, evals
+            return r, Bu, np.inf, np.inf, path, evals, nodes
         norm = max(norm, a)
         sq += a * a
     for i in range(Bu.shape[0]):
         for j in range(Bu.shape[1]):
             if not abs(Bu[i, j]) <= 1e300:
-                return r, Bu, np.inf, np.inf, path, evals
-    return r, Bu, norm, sq, path, evals
+                return r, Bu, np.inf, np.inf, path, evals, nodes
+    return r, Bu, norm, sq, path, evals, nodes
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -579,28 +604,31 @@ def newton(tp, q, w, yu0, max_step, tol, max_iter, max_halvings):
     """Damped Newton shooting with the exact residual Jacobian and an Armijo backtracking line
     search on ``|b|^2``.
 
-    Returns ``(yu, residual, iterations, B_u, path, rhs_evaluations, converged)``; the
-    residual is the max-norm of the scaled boundary residual (1/m), ``inf`` if NaN appeared.
+    Returns ``(yu, residual, iterations, B_u, path, rhs_evaluations, converged, nodes)``; the
+    residual is the max-norm of the scaled boundary residual (1/m), ``inf`` if NaN appeared;
+    ``nodes`` are the jets along ``y_u(0)`` at the grid nodes of the last integration (the
+    Jacobi fields of :mod:`ctrqp.mechanics.stability` at the solution).
     """
     S1 = unknown_seeds(tp.shape[0])
     points = np.zeros(0)
     yu = yu0.copy()
-    r, Bu, norm, sq, path, evals = boundary_residual(tp, q, w, yu, S1, points, max_step)
+    r, Bu, norm, sq, path, evals, nodes = boundary_residual(tp, q, w, yu, S1, points, max_step,
+                                                            True)
     total = evals
     it = 0
     if not norm < np.inf:
-        return yu, norm, it, Bu, path, total, False
+        return yu, norm, it, Bu, path, total, False, nodes
     while norm > tol and it < max_iter:
         it += 1
         delta = np.linalg.solve(Bu, -r)
         if not np.all(np.isfinite(delta)):
-            return yu, norm, it, Bu, path, total, False
+            return yu, norm, it, Bu, path, total, False, nodes
         t = 1.0
         accepted = False
         for _ in range(max_halvings + 1):
             trial = yu + t * delta
-            r2, Bu2, norm2, sq2, path2, evals = boundary_residual(tp, q, w, trial, S1, points,
-                                                          max_step)
+            r2, Bu2, norm2, sq2, path2, evals, nodes2 = boundary_residual(
+                tp, q, w, trial, S1, points, max_step, True)
             total += evals
             if sq2 <= (1.0 - 1e-4 * t) * sq or norm2 <= tol:
                 yu = trial
@@ -609,12 +637,13 @@ def newton(tp, q, w, yu0, max_step, tol, max_iter, max_halvings):
                 norm = norm2
                 sq = sq2
                 path = path2
+                nodes = nodes2
                 accepted = True
                 break
             t *= 0.5
         if not accepted:
-            return yu, norm, it, Bu, path, total, False
-    return yu, norm, it, Bu, path, total, norm <= tol
+            return yu, norm, it, Bu, path, total, False, nodes
+    return yu, norm, it, Bu, path, total, norm <= tol, nodes
 
 
 CHORD_RATE = 0.5

@@ -65,6 +65,7 @@ class Shape:
     method: str
     _bc: list = field(default_factory=list, repr=False, compare=False)
     _jacobi: list = field(default_factory=list, repr=False, compare=False)
+    _fields: list = field(default_factory=list, repr=False, compare=False)
 
     @property
     def bc_jacobian(self) -> np.ndarray:
@@ -93,8 +94,24 @@ class Shape:
         if not self._jacobi:
             from ctrqp.mechanics.stability import elastic_stability
 
-            self._jacobi.append(elastic_stability(self))
+            self._jacobi.append(elastic_stability(self, fields=tuple(self._fields)))
+            self._fields.clear()
         return self._jacobi[0]
+
+    @property
+    def untested(self) -> bool:
+        """Whether the Jacobi test is neither computed nor has its fields kept."""
+        return not (self._jacobi or self._fields)
+
+    def with_fields(self, s: np.ndarray, nodes: np.ndarray, column: int,
+                    Bu: np.ndarray) -> Shape:
+        """This shape with the Jacobi fields of an integration at its solution kept for
+        :attr:`jacobi_test` (which then needs no integration of its own): the jets ``nodes``
+        at the grid nodes ``s``, the fields in the columns ``column .. column + n + 1``, and
+        that integration's ``B_u``; returns ``self``."""
+        if not self._jacobi:
+            self._fields[:] = [s, nodes, column, Bu]
+        return self
 
     def with_test(self, test: Stability) -> Shape:
         """This shape with its Jacobi test ``test`` (computed elsewhere, as

@@ -2,7 +2,9 @@
 the exact boundary Jacobian, chord iterations from a neighbouring shape, load continuation
 with equilibrium predictors, the deterministic torsion sweep and SciPy's ``root``; and the
 bookkeeping of one solve (:class:`Search`). Results are packed as the numba core returns
-them: ``(y_u0, residual, iterations, B_u, path, rhs evaluations, converged)``."""
+them: ``(y_u0, residual, iterations, B_u, path, rhs evaluations, converged, nodes)``, ``nodes``
+the Jacobi fields at the grid nodes of the last integration where it had first-order jets
+(Newton; ``None`` after chord iterations)."""
 
 from __future__ import annotations
 
@@ -132,7 +134,7 @@ def chord(robot, q, w, yu, B):
     except np.linalg.LinAlgError:  # singular B
         return None
     yu, residual, iterations, path, evals, ok = out
-    return (yu, residual, iterations, B, path, evals, ok) if ok else None
+    return (yu, residual, iterations, B, path, evals, ok, None) if ok else None
 
 
 def ramp(robot, q, w, res, lam, search):
@@ -171,7 +173,7 @@ def continuation(robot, q, w, yu, search):
     lam, end, prev, evals = ramp(robot, q, w, res, 0.0, search)
     if lam < 1.0:
         return None, (lam, end, prev)
-    return (*end[:5], res[5] + evals, True), None
+    return (*end[:5], res[5] + evals, True, end[7]), None
 
 
 RESTART_TORSION = (-2.0, 2.0, -4.0, 4.0, -6.0, 6.0, -8.0, 8.0, -10.0, 10.0)
@@ -219,7 +221,7 @@ def scipy_root(robot, q, w, yu, search):
     S1 = core.unknown_seeds(robot.n)
 
     def fun(y):
-        r, Bu, norm, _, _, _ = core.boundary_residual(tp, q, w, y, S1, np.zeros(0), max_step)
+        r, Bu, norm, _, _, _, _ = core.boundary_residual(tp, q, w, y, S1, np.zeros(0), max_step)
         if not np.isfinite(norm):
             return np.full(nu, 1e6), np.eye(nu)
         return r, Bu
@@ -232,11 +234,14 @@ def scipy_root(robot, q, w, yu, search):
 
 
 def build(robot, q, w, res, method: str) -> Shape:
-    """The :class:`Shape` of a converged packed result."""
-    yu, residual, iterations, Bu, path, evals, _ = res
-    return Shape.from_path(robot, q, w, path, y_u0=yu, residual=float(residual),
-                           iterations=int(iterations), rhs_evaluations=int(evals),
-                           chord_matrix=Bu, method=method)
+    """The :class:`Shape` of a converged packed result (its Jacobi fields kept for the test,
+    :meth:`Shape.with_fields`)."""
+    yu, residual, iterations, Bu, path, evals, _, nodes = res
+    shape = Shape.from_path(robot, q, w, path, y_u0=yu, residual=float(residual),
+                            iterations=int(iterations), rhs_evaluations=int(evals),
+                            chord_matrix=Bu, method=method)
+    return shape if nodes is None else shape.with_fields(np.ascontiguousarray(path[:, 0]), nodes,
+                                                         1, Bu)
 
 
 def unknown_scale(robot) -> np.ndarray:

@@ -7,7 +7,8 @@ arguments, so the same bits), where its first stages find a stable equilibrium:
   row's ``B_u``, then Newton from its ``y_u(0)`` (``solve_shape(..., guess=previous)``),
   each row the guess of the next;
 
-then the Jacobi test of the equilibrium (:func:`~ctrqp.mechanics.stability.jacobi_count`).
+then the Jacobi test of the equilibrium (:func:`~ctrqp.mechanics.conjugate.jacobi_count`, from
+the fields of Newton's last integration where Newton finished).
 Rows these stages do not finish with a stable equilibrium (no convergence, a singular
 matrix, an unstable equilibrium) are left to :func:`~ctrqp.mechanics.shooting.solve_shape`.
 """
@@ -18,8 +19,9 @@ import numpy as np
 from numba import njit
 
 from ctrqp.mechanics import core
+from ctrqp.mechanics.conjugate import MAX_PHASE_STEP, jacobi_count, jacobi_count_at
 from ctrqp.mechanics.shape import Shape
-from ctrqp.mechanics.stability import MAX_PHASE_STEP, SAMPLES, jacobi_count, stability_of
+from ctrqp.mechanics.stability import stability_of
 from ctrqp.mechanics.stages import CHORD_ITER, MAX_ITER, TOLERANCE, build
 from ctrqp.mechanics.state import state_size
 
@@ -44,11 +46,17 @@ def _store(tp, qs, todo, max_step):
 
 
 @njit(cache=True)
-def _keep(store, i, q, w, res, max_step, samples, max_phase_step, tp, method):
-    """Test the converged packed result ``res`` of row ``i``, store it; whether stable."""
-    yu, residual, iterations, Bu, path, evals = res
-    conjugate, negative, det, _, _, _, _ = jacobi_count(tp, q, w, yu, max_step, samples,
-                                                        max_phase_step)
+def _keep(store, i, q, w, res, max_step, max_phase_step, tp, method):
+    """Test the converged packed result ``res`` of row ``i`` (with the Jacobi fields at its
+    grid nodes where ``nodes`` has rows), store it; whether stable."""
+    yu, residual, iterations, Bu, path, evals, nodes = res
+    if nodes.shape[0] > 0:
+        conjugate, negative, det, _, _, _, _ = jacobi_count_at(
+            tp, q, w, yu, max_step, max_phase_step, np.ascontiguousarray(path[:, 0]), nodes, 1,
+            Bu)
+    else:
+        conjugate, negative, det, _, _, _, _ = jacobi_count(tp, q, w, yu, max_step, 0,
+                                                            max_phase_step)
     yus, residuals, its, Bus, paths, rows, evs, dets, methods = store
     yus[i], residuals[i], its[i], Bus[i] = yu, residual, iterations, Bu
     paths[i, :path.shape[0]] = path
@@ -57,7 +65,7 @@ def _keep(store, i, q, w, res, max_step, samples, max_phase_step, tp, method):
 
 
 @njit(cache=True)
-def cold_rows(tp, qs, todo, max_step, tol, max_iter, samples, max_phase_step):
+def cold_rows(tp, qs, todo, max_step, tol, max_iter, max_phase_step):
     """Newton from ``y_u(0) = 0`` (``max_iter`` iterations, 20 halvings, unloaded) and the
     Jacobi test of the rows ``todo`` of ``qs``: ``(done, store)``, ``done`` the rows
     converged on a stable equilibrium (the store: see :func:`_store`)."""
@@ -69,12 +77,12 @@ def cold_rows(tp, qs, todo, max_step, tol, max_iter, samples, max_phase_step):
         if not todo[i]:
             continue
         try:
-            yu, r, it, Bu, path, ev, ok = core.newton(tp, qs[i], w, np.zeros(nu), max_step, tol,
-                                                      max_iter, 20)
+            yu, r, it, Bu, path, ev, ok, nodes = core.newton(tp, qs[i], w, np.zeros(nu),
+                                                             max_step, tol, max_iter, 20)
         except Exception:  # a singular B_u in numba's LAPACK call
             continue
         if ok:
-            done[i] = _keep(store, i, qs[i], w, (yu, r, it, Bu, path, ev), max_step, samples,
+            done[i] = _keep(store, i, qs[i], w, (yu, r, it, Bu, path, ev, nodes), max_step,
                             max_phase_step, tp, 1)
     return done, store
 
@@ -82,25 +90,28 @@ def cold_rows(tp, qs, todo, max_step, tol, max_iter, samples, max_phase_step):
 @njit(cache=True)
 def _warm(tp, q, w, yu, B, max_step, tol, chord_iter, max_iter):
     """Chord iterations from ``(yu, B)``, else Newton from ``yu``: ``(method code or -1,
-    y_u(0), residual, iterations, matrix kept, path, evaluations)``."""
+    y_u(0), residual, iterations, matrix kept, path, evaluations, Jacobi fields at the nodes
+    (Newton; none after chord iterations))``."""
+    NS = state_size(tp.shape[0])
+    none = np.zeros((0, NS, tp.shape[0] + 3))
     try:
         yc, rc, itc, pc, evc, ok = core.chord(tp, q, w, yu, B, max_step, tol, chord_iter)
         if ok:
-            return 0, yc, rc, itc, B, pc, evc
+            return 0, yc, rc, itc, B, pc, evc, none
     except Exception:  # a singular B
         pass
     try:
-        yn, rn, itn, Bn, pn, evn, ok = core.newton(tp, q, w, yu, max_step, tol, max_iter, 20)
+        yn, rn, itn, Bn, pn, evn, ok, nodes = core.newton(tp, q, w, yu, max_step, tol, max_iter,
+                                                          20)
         if ok:
-            return 1, yn, rn, itn, Bn, pn, evn
+            return 1, yn, rn, itn, Bn, pn, evn, nodes
     except Exception:
         pass
-    return -1, yu, np.inf, 0, B, np.zeros((1, 1 + state_size(tp.shape[0]))), 0
+    return -1, yu, np.inf, 0, B, np.zeros((1, 1 + NS)), 0, none
 
 
 @njit(cache=True)
-def warm_rows(tp, qs, ws, stops, yu, B, max_step, tol, chord_iter, max_iter, samples,
-              max_phase_step):
+def warm_rows(tp, qs, ws, stops, yu, B, max_step, tol, chord_iter, max_iter, max_phase_step):
     """Rows ``0, 1, ...`` of ``qs`` under ``ws``, each warm-started from the one before (row 0
     from ``(yu, B)``), up to the first row that is in ``stops``, repeats the row before, or
     does not converge on a stable equilibrium: ``(rows done, store)`` (:func:`_store`,
@@ -110,10 +121,10 @@ def warm_rows(tp, qs, ws, stops, yu, B, max_step, tol, chord_iter, max_iter, sam
     for i in range(m):
         if stops[i] or (i > 0 and np.all(qs[i] == qs[i - 1]) and np.all(ws[i] == ws[i - 1])):
             return i, store
-        method, yu, r, it, B, path, ev = _warm(tp, qs[i], ws[i], yu, B, max_step, tol,
-                                               chord_iter, max_iter)
-        if method < 0 or not _keep(store, i, qs[i], ws[i], (yu, r, it, B, path, ev), max_step,
-                                   samples, max_phase_step, tp, method):
+        method, yu, r, it, B, path, ev, nodes = _warm(tp, qs[i], ws[i], yu, B, max_step, tol,
+                                                      chord_iter, max_iter)
+        if method < 0 or not _keep(store, i, qs[i], ws[i], (yu, r, it, B, path, ev, nodes),
+                                   max_step, max_phase_step, tp, method):
             return i, store
     return m, store
 
@@ -126,7 +137,7 @@ def _shapes(robot, qs, ws, done, store) -> list[Shape | None]:
         if not done[i]:
             out.append(None)
             continue
-        packed = (yus[i], res[i], its[i], Bus[i], paths[i, :rows[i]], evals[i], True)
+        packed = (yus[i], res[i], its[i], Bus[i], paths[i, :rows[i]], evals[i], True, None)
         shape = build(robot, np.array(qs[i], dtype=np.float64), np.array(ws[i], dtype=np.float64),
                       packed, METHODS[methods[i]])
         out.append(shape.with_test(stability_of(0, 0, float(dets[i]))))
@@ -139,7 +150,7 @@ def cold_shapes(robot, qs: np.ndarray, todo: np.ndarray) -> list[Shape | None]:
     ``solve_shape(robot, q)``), else ``None``."""
     qs = np.ascontiguousarray(qs, dtype=np.float64)
     done, store = cold_rows(robot.tube_table, qs, np.asarray(todo, bool), robot.max_step,
-                            TOLERANCE, MAX_ITER, SAMPLES, MAX_PHASE_STEP)
+                            TOLERANCE, MAX_ITER, MAX_PHASE_STEP)
     return _shapes(robot, qs, np.zeros((len(qs), 6)), done, store)
 
 
@@ -157,7 +168,7 @@ def warm_shapes(robot, qs: np.ndarray, ws: np.ndarray, stops: np.ndarray,
     stops = np.asarray(stops, bool) | np.any(ws[:, 3:] != 0.0, axis=1)  # tested conservative
     count, store = warm_rows(robot.tube_table, qs, ws, stops, guess.y_u0,
                              np.ascontiguousarray(guess.chord_matrix), robot.max_step,
-                             TOLERANCE, CHORD_ITER, MAX_ITER, SAMPLES, MAX_PHASE_STEP)
+                             TOLERANCE, CHORD_ITER, MAX_ITER, MAX_PHASE_STEP)
     done = np.arange(len(qs)) < count
     return [s for s in _shapes(robot, qs[:count], ws[:count], done[:count], store)
             if s is not None]
