@@ -583,3 +583,24 @@ def test_bench_step_smoke():
             assert rec[key]["n"] == 2 and rec[key]["median_ms"] > 0.0
             assert rec[key]["p10_ms"] <= rec[key]["median_ms"] <= rec[key]["p90_ms"]
         assert rec["failures"] == 0
+
+
+def test_bench_step_times_the_kinematics_as_the_loop_does_them():
+    """``bench step`` prepares a step as the control loop does (the test after the
+    kinematics, from their first-order pass): the same kinematics as ``prepare``, the shape
+    tested, with the index of the test at construction."""
+    from ctrqp.bench.step import loop_kinematics
+    from ctrqp.mechanics.stability import elastic_stability
+
+    robot = ctrqp.paper_robot()
+    stack = [TipPosition(None), JointLimits(robot), Manipulability("vmi", weighted=True)]
+    q0 = robot.q_from([0.3, 2.0, -1.0], [0.05, 0.04, 0.06])
+    w = np.array([0.0, 0.05, -0.1, 0.0, 0.0, 1e-3])
+    guess = robot.solve(q0, w)
+    q = q0 + np.tile([0.01, -2e-4], robot.n)
+    kin = loop_kinematics(ctrqp)(robot, q, stack, wrench=w, guess=guess)
+    ref = prepare(robot, q, stack, wrench=w, guess=guess)
+    np.testing.assert_allclose(kin.J, ref.J, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(kin.dJ, ref.dJ, rtol=0, atol=1e-12)
+    test = kin.shape.jacobi_test  # cached by the loop's step
+    assert kin.shape._jacobi and test.index == elastic_stability(ref.shape).index

@@ -1,7 +1,9 @@
 """Benchmark of one full control step (``ctrqp bench step``).
 
-One step = warm-started shape solve + Jacobians + Hessians (:func:`ctrqp.tasks.prepare`),
-then the solver call (task rows, joint-limit weight, manipulability gradient, the solve).
+One step = warm-started shape solve + Jacobians + Hessians + the elastic-stability test the
+loop records, as the control loop does them (:func:`loop_kinematics`; a release without it:
+:func:`ctrqp.tasks.prepare`), then the solver call (task rows, joint-limit weight,
+manipulability gradient, the solve).
 Timed for TSGP and for every installed QP backend on the same configurations, interleaved
 per sample so that machine noise hits all of them alike. The benchmark reports, per solver,
 the median / p10 / p90 of
@@ -18,6 +20,7 @@ in milliseconds. Benchmarks are not tests: nothing here asserts a time.
 from __future__ import annotations
 
 import importlib
+import inspect
 import os
 import platform
 import time
@@ -27,7 +30,7 @@ import numpy as np
 from ctrqp.bench import sets
 from ctrqp.bench.common import codes, robot_of, warm_up
 
-__all__ = ["bench_step", "step_table"]
+__all__ = ["bench_step", "loop_kinematics", "step_table"]
 
 
 def _stats(values) -> dict:
@@ -37,6 +40,26 @@ def _stats(values) -> dict:
     p10, med, p90 = np.percentile(arr, [10, 50, 90])
     return {"median_ms": float(med), "p10_ms": float(p10), "p90_ms": float(p90),
             "n": int(arr.size)}
+
+
+def loop_kinematics(pkg):
+    """The kinematics of one step of package ``pkg``'s control loop: a configuration
+    warm-started from ``guess`` without the test at construction, the stack's kinematics,
+    then the shape's Jacobi test (recorded per step; read from the first-order pass). A
+    release without ``Configuration(..., check_stability)`` gets its ``tasks.prepare``
+    (which tests at construction, where it tests at all)."""
+    tasks = importlib.import_module(f"{pkg.__name__}.tasks")
+    config = getattr(pkg, "Configuration", None)
+    if config is None or "check_stability" not in inspect.signature(config).parameters:
+        return tasks.prepare
+
+    def prepare(robot, q, stack, wrench=None, guess=None):
+        cfg = config(robot, q, wrench, guess=guess, check_stability=False)
+        kin = tasks.stack_kinematics(cfg, stack)
+        _ = cfg.shape.jacobi_test
+        return kin
+
+    return prepare
 
 
 def _setup(pkg, backends, suffix: str, preset: str):
@@ -52,7 +75,7 @@ def _setup(pkg, backends, suffix: str, preset: str):
                [solvers_mod.TSGP()] + [solvers_mod.QP(name) for name in backends]]
     if not suffix:  # this release: the paper's closed form next to the limit-safe default
         solvers.insert(1, ("tsgp (limits=False)", solvers_mod.TSGP(limits=False)))
-    return {"pkg": pkg, "robot": robot, "tip": tip, "stack": stack, "prepare": tasks.prepare,
+    return {"pkg": pkg, "robot": robot, "tip": tip, "stack": stack, "prepare": loop_kinematics(pkg),
             "solvers": solvers,
             "error": importlib.import_module(f"{pkg.__name__}.errors").CtrqpError}
 
