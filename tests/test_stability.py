@@ -284,6 +284,31 @@ def test_det_phase_is_the_argument_of_the_determinant(seed):
     assert np.exp(1j * phase) == pytest.approx(d / abs(d), abs=1e-12)
 
 
+@pytest.mark.parametrize("singular", [False, True], ids=["invertible X", "singular X"])
+def test_eigen_angles_are_those_of_w(singular):
+    """On Lagrangian frames (``X^T P`` symmetric) the angles read from ``S = P X^-1`` (the
+    Cayley transform) are the eigen-angles of ``W``; where ``X`` is singular the test takes
+    them from ``W`` itself."""
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        A, B = rng.normal(size=(2, 5, 5))
+        S = 3.0 * (A + A.T)
+        X = B.copy()
+        if singular:
+            X[:, 0] = 0.0  # a Lagrangian plane with a singular X: add a column in P only
+        P = S @ X
+        if singular:
+            P[:, 0] = rng.normal(size=5)
+            P[:, 0] -= X @ np.linalg.lstsq(X, P[:, 0], rcond=None)[0]  # X^T P symmetric
+        sym = X.T @ P
+        assert np.abs(sym - sym.T).max() <= 1e-9 * np.abs(sym).max()
+        Z = X + 1j * P
+        w = np.linalg.eigvals(Z @ np.linalg.inv(np.conj(Z)))
+        got = np.exp(1j * conjugate.eigen_angles(X, P))
+        gap = np.abs(got[:, None] - w[None, :])  # the same points of the unit circle
+        assert gap.min(axis=0).max() <= 1e-9 and gap.min(axis=1).max() <= 1e-9
+
+
 # ----------------------------------------------------------------- energy and the equilibria
 def elastic_energy(shape):
     """Elastic energy of an unloaded shape: bending and torsion of the exposed tubes (midpoint

@@ -15,10 +15,10 @@ from numba import njit
 
 from ctrqp.mechanics import core
 
-__all__ = ["END_TOLERANCE", "MAX_PHASE_STEP", "MAX_REFINEMENTS", "SAMPLES", "counts",
-           "det_phase", "eigen_angles", "ends_of", "frames", "jacobi_count", "jacobi_count_at",
-           "jacobi_frames", "node_count", "node_samples", "phase_steps", "sampling", "scales",
-           "side_count", "wavenumber"]
+__all__ = ["CAYLEY_ASYMMETRY", "END_TOLERANCE", "MAX_PHASE_STEP", "MAX_REFINEMENTS", "SAMPLES",
+           "counts", "det_phase", "eigen_angles", "ends_of", "frames", "jacobi_count",
+           "jacobi_count_at", "jacobi_frames", "node_count", "node_samples", "phase_steps",
+           "sampling", "scales", "side_count", "wavenumber"]
 
 MAX_PHASE_STEP = math.pi / 2
 """Default largest change of the phase of ``det W`` between two samples; larger steps are
@@ -98,22 +98,23 @@ def jacobi_frames(Yp, tp, s, ends, scale, column=1):
                 mu[2] += tp[i, 1] * Yp[j, iuz + i, 0]
         for k in range(1, m + 1):
             c = column + k - 1
-            e = np.zeros(3)  # vee(R^T dR)
+            e0 = e1 = e2 = 0.0  # vee(R^T dR)
             for r in range(3):
-                e[0] += Yp[j, 3 * r + 2, 0] * Yp[j, 3 * r + 1, c]
-                e[1] += Yp[j, 3 * r, 0] * Yp[j, 3 * r + 2, c]
-                e[2] += Yp[j, 3 * r + 1, 0] * Yp[j, 3 * r, c]
-            dmu = np.array([Yp[j, im, c], Yp[j, im + 1, c], tp[0, 1] * Yp[j, iuz, c]])
-            cross = np.array([mu[1] * e[2] - mu[2] * e[1], mu[2] * e[0] - mu[0] * e[2],
-                              mu[0] * e[1] - mu[1] * e[0]])
-            for r in range(3):
-                X[j, r, k - 1] = scale[r] * e[r]
-                P[j, r, k - 1] = (dmu[r] - 0.5 * cross[r]) / scale[r]
+                e0 += Yp[j, 3 * r + 2, 0] * Yp[j, 3 * r + 1, c]
+                e1 += Yp[j, 3 * r, 0] * Yp[j, 3 * r + 2, c]
+                e2 += Yp[j, 3 * r + 1, 0] * Yp[j, 3 * r, c]
+            X[j, 0, k - 1] = scale[0] * e0
+            X[j, 1, k - 1] = scale[1] * e1
+            X[j, 2, k - 1] = scale[2] * e2
+            P[j, 0, k - 1] = (Yp[j, im, c] - 0.5 * (mu[1] * e2 - mu[2] * e1)) / scale[0]
+            P[j, 1, k - 1] = (Yp[j, im + 1, c] - 0.5 * (mu[2] * e0 - mu[0] * e2)) / scale[1]
+            P[j, 2, k - 1] = (tp[0, 1] * Yp[j, iuz, c] - 0.5 * (mu[0] * e1 - mu[1] * e0)
+                              ) / scale[2]
             for i in range(1, n):
                 if frozen[i]:
                     X[j, 2 + i, k - 1] = X[j - 1, 2 + i, k - 1]
                 else:
-                    X[j, 2 + i, k - 1] = scale[2 + i] * (Yp[j, 12 + i - 1, c] + e[2])
+                    X[j, 2 + i, k - 1] = scale[2 + i] * (Yp[j, 12 + i - 1, c] + e2)
                 P[j, 2 + i, k - 1] = tp[i, 1] * Yp[j, iuz + i, c] / scale[2 + i]
         for i in range(1, n):
             if s[j] >= ends[i] - END_TOLERANCE:
@@ -123,32 +124,35 @@ def jacobi_frames(Yp, tp, s, ends, scale, column=1):
 
 @njit(cache=True)
 def det_phase(X, P):
-    """``arg det(X + iP)``, by Gaussian elimination with partial pivoting (the sign of each
-    row swap counted; faster than a LAPACK call for these small matrices)."""
+    """``arg det(X + iP)`` in ``(-pi, pi]``, by Gaussian elimination with partial pivoting
+    (the pivots' product, its sign flipped at each row swap; faster than a LAPACK call for
+    these small matrices)."""
     m = X.shape[0]
     Z = np.empty((m, m), np.complex128)
     for r in range(m):
         for c in range(m):
             Z[r, c] = complex(X[r, c], P[r, c])
-    phase = 0.0
+    d = complex(1.0, 0.0)
     for k in range(m):
         pivot = k
+        size = abs(Z[k, k].real) + abs(Z[k, k].imag)
         for r in range(k + 1, m):
-            if abs(Z[r, k]) > abs(Z[pivot, k]):
-                pivot = r
+            other = abs(Z[r, k].real) + abs(Z[r, k].imag)
+            if other > size:
+                pivot, size = r, other
         if pivot != k:
-            phase += math.pi
+            d = -d
             for c in range(k, m):
                 Z[k, c], Z[pivot, c] = Z[pivot, c], Z[k, c]
-        d = Z[k, k]
-        phase += math.atan2(d.imag, d.real)
-        if d == 0.0:
-            continue
+        if size == 0.0:
+            return 0.0  # singular: no phase (a zero of det(X + iP) does not occur)
+        p = Z[k, k]
+        d *= p / (abs(p.real) + abs(p.imag))  # unit-ish factors: no overflow
         for r in range(k + 1, m):
-            f = Z[r, k] / d
+            f = Z[r, k] / p
             for c in range(k + 1, m):
                 Z[r, c] -= f * Z[k, c]
-    return phase
+    return math.atan2(d.imag, d.real)
 
 
 @njit(cache=True)
@@ -166,9 +170,35 @@ def phase_steps(X, P):
     return out
 
 
+CAYLEY_ASYMMETRY = 1e-6
+"""Largest relative asymmetry of ``S = P X^-1`` (symmetric on a Lagrangian plane up to the
+integration error) at which :func:`eigen_angles` reads the angles from it."""
+
+
 @njit(cache=True)
 def eigen_angles(X, P):
-    """Eigen-angles of the unitary ``W = (X + iP)(X - iP)^-1`` in ``(-pi, pi]``."""
+    """Eigen-angles of the unitary ``W = (X + iP)(X - iP)^-1`` in ``(-pi, pi]``. Where ``X``
+    is invertible, ``W = (I + iS)(I - iS)^-1`` with the symmetric ``S = P X^-1`` (the Cayley
+    transform), so the angles are ``2 atan(sigma)`` of the eigenvalues ``sigma`` of ``S``;
+    where ``S`` is not symmetric to :data:`CAYLEY_ASYMMETRY` (``X`` near singular), the
+    eigenvalues of ``W`` itself."""
+    m = X.shape[0]
+    try:
+        S = np.linalg.solve(np.ascontiguousarray(X.T), np.ascontiguousarray(P.T)).T
+    except Exception:  # X exactly singular
+        S = np.full((m, m), np.nan)
+    asym = 0.0
+    size = 0.0
+    for r in range(m):
+        for c in range(m):
+            asym = max(asym, abs(S[r, c] - S[c, r]))
+            size = max(size, abs(S[r, c]))
+    if np.all(np.isfinite(S)) and asym <= CAYLEY_ASYMMETRY * size:
+        sigma = np.linalg.eigvalsh(0.5 * (S + S.T))
+        out = np.empty(m)
+        for k in range(m):
+            out[k] = 2.0 * math.atan(sigma[k])
+        return out
     Z = X + 1j * P
     W = np.linalg.solve(np.ascontiguousarray(np.conj(Z).T), np.ascontiguousarray(Z.T)).T
     lam = np.linalg.eigvals(np.ascontiguousarray(W))
