@@ -74,7 +74,7 @@ def ends_of(tp, q):
 
 
 @njit(cache=True)
-def jacobi_frames(Yp, tp, s, ends, scale, column=1):
+def jacobi_frames(Yp, tp, s, ends, scale, column):
     """Canonical Jacobi frames at the samples ``s``: ``X`` (configuration) and ``P``
     (momenta), ``N x (n+2) x (n+2)``, from the jets ``Yp`` (``N x NS x columns``) whose
     columns ``column .. column + n + 1`` are the first-order parts along ``y_u(0)``; rows
@@ -215,7 +215,7 @@ def frames(tp, q, w, yu, max_step, points, scale):
     frames (:func:`jacobi_frames`) at the ascending arc lengths ``points``."""
     _, b, Yp, _, _ = core.evaluate(tp, q, w, yu, core.unknown_seeds(tp.shape[0]), 0, points,
                                    max_step)
-    X, P, mu = jacobi_frames(Yp, tp, points, ends_of(tp, q), scale)
+    X, P, mu = jacobi_frames(Yp, tp, points, ends_of(tp, q), scale, 1)
     return b[:, 1:].copy(), X, P, mu
 
 

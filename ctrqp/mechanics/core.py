@@ -547,7 +547,7 @@ def evaluate_nodes(tp, q, w, yu, S1, R, points, max_step, record):
     """One integration with inputs seeded by ``S1`` (first order) and second order for the
     pairs of the first ``R`` directions, body points at the ascending arc lengths ``points``:
     returns ``(Y_tip, b, Y_points, path, evals, nodes)``, ``nodes`` the jets at the grid
-    nodes (the rows of ``path``) with ``record``, else empty."""
+    nodes (one per row of ``path``) with ``record``, else empty."""
     n = tp.shape[0]
     M = S1.shape[1]
     T = input_jets(q, w, yu, S1, R)
@@ -557,7 +557,7 @@ def evaluate_nodes(tp, q, w, yu, S1, R, points, max_step, record):
     nodes = np.zeros((rows if record else 0, state_size(n), T.shape[1]))
     y, evals, used = integrate(tp, q, T, points, max_step, M, R, Ypts, path, nodes)
     b = boundary(T, y, tp, M, R)
-    return T[y:y + state_size(n)].copy(), b, Ypts, path[:used], evals, nodes[:used]
+    return T[y:y + state_size(n)].copy(), b, Ypts, path[:used], evals, nodes
 
 
 @njit(cache=True, fastmath=FASTMATH)
