@@ -214,16 +214,22 @@ def test_jacobi_frames_are_lagrangian_and_give_the_boundary_jacobian(robot, smoo
                                    atol=1e-6 * np.abs(Bu).max())
 
 
-def test_count_does_not_depend_on_the_sampling(robot):
-    rng = np.random.default_rng(11)
-    unstable = 0
-    for k in range(40):
+def random_equilibria(robot, seed: int, count: int):
+    """The solved shapes of ``count`` random configurations, every other one under a random tip
+    force (those without an equilibrium skipped)."""
+    rng = np.random.default_rng(seed)
+    for k in range(count):
         q = robot.random_q(rng)
         w = np.zeros(6) if k % 2 else np.r_[rng.uniform(-0.25, 0.25, 3), np.zeros(3)]
         try:
-            shape = quiet_solve(robot, q, w)
+            yield quiet_solve(robot, q, w)
         except ConvergenceError:
             continue
+
+
+def test_count_does_not_depend_on_the_sampling(robot):
+    unstable = 0
+    for shape in random_equilibria(robot, 11, 40):
         coarse = stability.elastic_stability(shape)
         fine = stability.elastic_stability(shape, samples=400, max_phase_step=math.pi / 16)
         assert coarse.index == fine.index
@@ -237,16 +243,9 @@ def test_grid_node_samples_give_the_side_step_counts(robot):
     evenly spaced side steps between them (the way it was computed before) counts the same and
     gives the same measure, on random loaded and unloaded equilibria; a grid too coarse for
     phase steps asked for falls back to the side steps."""
-    rng = np.random.default_rng(5)
     tp = robot.tube_table
     checked = 0
-    for k in range(30):
-        q = robot.random_q(rng)
-        w = np.zeros(6) if k % 2 else np.r_[rng.uniform(-0.25, 0.25, 3), np.zeros(3)]
-        try:
-            shape = quiet_solve(robot, q, w)
-        except ConvergenceError:
-            continue
+    for shape in random_equilibria(robot, 5, 30):
         args = (tp, shape.q, shape.wrench, shape.y_u0, robot.max_step)
         _, b, _, path, _, nodes = core.evaluate_nodes(*args[:4], core.unknown_seeds(robot.n), 0,
                                                       np.zeros(0), robot.max_step, True)

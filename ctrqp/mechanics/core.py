@@ -577,7 +577,7 @@ def unknown_seeds(n):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def boundary_residual(tp, q, w, yu, S1, points, max_step, record=False):
+def boundary_residual(tp, q, w, yu, S1, points, max_step, record):
     """Residual ``b``, ``B_u = d b / d y_u(0)``, max-norm and squared 2-norm (``inf`` on NaN),
     path, RHS evaluations and (with ``record``) the jets at the grid nodes
     (:func:`evaluate_nodes`)."""

@@ -76,7 +76,8 @@ class Shape:
 
                 self._bc.append(core.boundary_residual(
                     self.robot.tube_table, self.q, self.wrench, self.y_u0,
-                    core.unknown_seeds(self.robot.n), np.zeros(0), self.robot.max_step)[1])
+                    core.unknown_seeds(self.robot.n), np.zeros(0), self.robot.max_step,
+                    False)[1])
             else:
                 self._bc.append(self.chord_matrix)
         return self._bc[0]

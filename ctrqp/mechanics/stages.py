@@ -221,7 +221,8 @@ def scipy_root(robot, q, w, yu, search):
     S1 = core.unknown_seeds(robot.n)
 
     def fun(y):
-        r, Bu, norm, _, _, _, _ = core.boundary_residual(tp, q, w, y, S1, np.zeros(0), max_step)
+        r, Bu, norm, _, _, _, _ = core.boundary_residual(tp, q, w, y, S1, np.zeros(0), max_step,
+                                                         False)
         if not np.isfinite(norm):
             return np.full(nu, 1e6), np.eye(nu)
         return r, Bu
