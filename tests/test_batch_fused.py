@@ -70,13 +70,46 @@ def test_bad_rows_between_swept_rows_keep_their_status(robot, qs):
     bad[5, 1] = 0.02  # beta_1 > 0
     w = np.zeros((8, 6))
     w[6, 2] = -0.05  # a loaded row: solved row by row
-    out = cb.evaluate(robot, bad, w, ("tip",), engine="serial", progress=False)
+    out = cb.evaluate(robot, bad, w, ("tip", "J"), engine="serial", progress=False)
     assert out["status"][2] == st.INVALID and out["status"][5] == st.OUTSIDE
     assert np.all(np.isnan(out["tip"][[2, 5]]))
     for i in (0, 1, 3, 4, 6, 7):
         ref = _cold(robot, bad[i]) if i != 6 else solve_shape(robot, bad[i], w[i],
                                                               check_stability=False)
         assert np.array_equal(out["tip"][i], ref.tip_position)
+    frame = cb.evaluate(robot, bad, w, ("tip",), engine="serial", progress=False)
+    assert np.array_equal(frame["status"], out["status"])
+    assert np.allclose(frame["tip"], out["tip"], rtol=0, atol=1e-10, equal_nan=True)
+
+
+def test_frame_maps_take_untwisted_rows_in_closed_form(robot, qs):
+    """A cold tip-frame map: the untwisted unloaded rows in closed form, within 1e-10 m and
+    1e-9 of the cold solve and closer to the SciPy reference than it; the twisted ones bit
+    for bit."""
+    from reference import reference_tip
+
+    from ctrqp.mechanics.torsion import untwisted_poses
+
+    out = cb.evaluate(robot, qs, None, ("tip", "rotation"), engine="serial", progress=False)
+    closed = untwisted_poses(robot.tube_table, qs, np.ones(len(qs), bool))[0]
+    assert 0.25 * len(qs) < closed.sum() < 0.9 * len(qs)
+    checked = 0
+    for i, q in enumerate(qs):
+        ref = _cold(robot, q)
+        assert out["status"][i] == (st.OK if ref.stable else st.UNSTABLE)
+        if not closed[i]:
+            assert np.array_equal(out["tip"][i], ref.tip_position)
+            assert out["residual"][i] == ref.residual
+            continue
+        assert ref.stable and out["residual"][i] == 0.0
+        assert np.max(np.abs(out["tip"][i] - ref.tip_position)) <= 1e-10
+        assert np.max(np.abs(out["rotation"][i] - ref.rotations[-1])) <= 1e-9
+        if checked < 3:  # the closed form is exact: nearer the tight reference than RK6
+            g, _ = reference_tip(robot, q, np.zeros(6), ref.y_u0)
+            assert (np.max(np.abs(out["rotation"][i] - g[:3, :3]))
+                    <= np.max(np.abs(ref.rotations[-1] - g[:3, :3])) + 1e-12)
+            assert np.max(np.abs(out["tip"][i] - g[:3, 3])) <= 1e-11
+            checked += 1
 
 
 @pytest.mark.parametrize("wrench", [None, [0.02, -0.03, 0.05, 0.0, 0.0, 0.0],

@@ -434,8 +434,11 @@ def test_warm_start_from_a_neighbour(loaded):
     cold = robot.solve(q2, wrench)
     # a Shape guess runs chord iterations with its boundary Jacobian (cheap value-only
     # integrations), a bare y_u0 runs Newton; both converge to the same equilibrium
+    # (their costs are compared by `ctrqp bench step`: the evaluation counts of value-only
+    # chord integrations and of first-order Newton ones do not compare)
     assert warm.residual <= 1e-10 and warm.method in ("chord", "newton")
-    assert warm.rhs_evaluations <= cold.rhs_evaluations
+    if not loaded:  # a cold unloaded Newton accepts the torsion-reduced start as it is
+        assert cold.method == "newton" and cold.iterations == 0
     np.testing.assert_allclose(warm.tip_position, cold.tip_position, rtol=0, atol=1e-10)
     again = robot.solve(q2, wrench, guess=prev.y_u0)
     assert again.method == "newton" and again.iterations <= 3

@@ -3,13 +3,20 @@
 
 Everything else of :mod:`ctrqp.batch` (inputs, ordering, chunking, engines, outputs) only
 calls this function. Rows are solved in numba calls over many rows
-(:mod:`ctrqp.mechanics.sweep`: the unloaded rows that a cold solve starts from ``y_u(0) =
-0``, and with ``start="warm"`` the runs of a chain that chord or Newton iterations finish),
-each with the same bits as :func:`~ctrqp.mechanics.shooting.solve_shape` alone; the rows
-those leave (loaded cold rows, no convergence, unstable equilibria) row by row through
+(:mod:`ctrqp.mechanics.sweep`: the unloaded rows of a cold solve, and with ``start="warm"``
+the runs of a chain that chord or Newton iterations finish), each with the same bits as
+:func:`~ctrqp.mechanics.shooting.solve_shape` alone; the rows those leave (loaded cold rows,
+no convergence, unstable equilibria) row by row through
 :func:`~ctrqp.mechanics.shooting.solve_shape`. The quantities come from
 :func:`ctrqp.derivatives.kinematics_at` and :mod:`ctrqp.manipulability` (through
 :data:`~ctrqp.batch.quantities.QUANTITIES`).
+
+A cold map of the tip frame alone (quantities ``tip`` and ``rotation`` only) takes the
+unloaded rows that nothing twists (no two curved sections overlap) in closed form
+(:func:`ctrqp.mechanics.torsion.untwisted_poses`: circular arcs, no integration; residual
+0, status ``ok``: that equilibrium is unique and stable). They agree with the cold solve to
+its integration error, not bit for bit: on 179 such rows of 300 random samples of the paper
+robot the tip within 1.9e-11 m and the frame within 2.8e-10 (tested to 1e-10 m and 1e-9).
 
 Starts (``start``):
 
@@ -43,6 +50,7 @@ from ctrqp.mechanics.shape import Shape
 from ctrqp.mechanics.shooting import solve_shape
 from ctrqp.mechanics.stages import unknown_scale
 from ctrqp.mechanics.sweep import cold_shapes, warm_shapes
+from ctrqp.mechanics.torsion import untwisted_poses
 
 __all__ = ["ROW_SECONDS", "STARTS", "evaluate_chunk", "same_equilibrium"]
 
@@ -56,6 +64,9 @@ STARTS = ("cold", "warm")
 
 WARM_METHODS = ("chord", "newton")
 """Solve methods of a warm start that is kept without a cold check."""
+
+FRAME_ONLY = frozenset({"tip", "rotation"})
+"""Quantities for which a cold map takes the untwisted unloaded rows in closed form."""
 
 SAME = 1e-6
 """Two equilibria are the same when their scaled unknowns differ by at most this (1/m)."""
@@ -116,12 +127,25 @@ def _check(robot, q, w) -> int:
     return st.OK
 
 
-def _presolved(robot, qs, wrenches, checks, chain, start) -> list[Shape | None]:
-    """The rows that a cold solve starts from ``y_u(0) = 0`` (valid, unloaded, and with
+def _closed_form(robot, qs, unloaded, out, names, start) -> np.ndarray:
+    """Write the untwisted rows of ``unloaded`` in closed form where the map asks for the tip
+    frame alone (see the module notes); the rows written."""
+    if start != "cold" or not FRAME_ONLY.issuperset(names) or not np.any(unloaded):
+        return np.zeros(len(qs), dtype=bool)
+    done, tips, rotations = untwisted_poses(robot.tube_table, qs, unloaded)
+    for name, values in (("tip", tips), ("rotation", rotations)):
+        if name in out:
+            out[name][done] = values[done]
+    out["status"][done] = st.OK
+    out["residual"][done] = 0.0
+    return done
+
+
+def _presolved(robot, qs, todo, chain, start) -> list[Shape | None]:
+    """The unloaded rows ``todo`` whose cold solve starts with an unloaded Newton (with
     ``start="warm"`` the first of a chain) solved in one call (:func:`cold_shapes`)."""
-    todo = (checks == st.OK) & ~np.any(wrenches != 0.0, axis=1)
     if start == "warm":
-        todo &= chain
+        todo = todo & chain
     return cold_shapes(robot, qs, todo) if np.any(todo) else [None] * len(qs)
 
 
@@ -147,7 +171,9 @@ def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequ
     chain = np.zeros(m, dtype=bool) if chain_starts is None else np.array(chain_starts, bool)
     chain[:1] = True
     checks = np.array([_check(robot, qs[i], wrenches[i]) for i in range(m)], dtype=np.int8)
-    presolved = _presolved(robot, qs, wrenches, checks, chain, start)
+    unloaded = (checks == st.OK) & ~np.any(wrenches != 0.0, axis=1)
+    closed = _closed_form(robot, qs, unloaded, out, names, start)
+    presolved = _presolved(robot, qs, unloaded & ~closed, chain, start)
     stops = chain | (checks != st.OK)
     tried = np.full(m, start != "warm")
     prev: Shape | None = None
@@ -158,6 +184,8 @@ def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequ
                 prev = None
             if checks[i] != st.OK:
                 out["status"][i] = checks[i]
+                continue
+            if closed[i]:
                 continue
             if presolved[i] is None and prev is not None and not tried[i]:
                 j = i + 1 + int(np.argmax(np.r_[chain[i + 1:], True]))  # the chain's end

@@ -3,7 +3,8 @@
 Every case times the whole :func:`ctrqp.batch.evaluate` call on seeded random samples of the
 paper robot's joint space, unloaded (:class:`ctrqp.batch.Samples`), and reports
 configurations per second; "warm" cases time the same call on an engine that is already
-started (worker processes up, kernels loaded), "call" cases include the start:
+started (worker processes up, kernels loaded; the median of :data:`REPEATS` calls), "call"
+cases include the start:
 
 * ``tip``: tip only, every core; ``jvmi``: tip, J and VMI; ``hessian``: the Hessian set
   (J, C, dJ, dC: the paper's Table 3 quantities);
@@ -21,6 +22,7 @@ from __future__ import annotations
 import json
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -37,6 +39,10 @@ __all__ = ["CASES", "bench_map", "table"]
 
 CASES = ("tip", "jvmi", "hessian", "scaling", "dask", "memory")
 """The cases, in the order they run."""
+
+REPEATS = 3
+"""Calls of a warm case; the median is reported (one call varied by up to 2x on the shared
+machine)."""
 
 QUANTITIES = {"tip": ("tip",), "jvmi": ("tip", "J", "vmi"), "hessian": ("J", "C", "dJ", "dC")}
 
@@ -60,7 +66,7 @@ def _case(name: str, count: int, seed: int, workers: int | None) -> dict:
     rows = cb.Samples(robot, count, seed)
     engine = LocalEngine(workers)
     t_call = _timed(rows, QUANTITIES[name], engine)  # includes the start of the workers
-    t_warm = _timed(rows, QUANTITIES[name], engine)
+    t_warm = statistics.median(_timed(rows, QUANTITIES[name], engine) for _ in range(REPEATS))
     engine.close()
     return {"rows": count, "workers": engine.workers, "call_s": t_call, "warm_s": t_warm,
             "call_per_s": count / t_call, "warm_per_s": count / t_warm}
@@ -72,7 +78,7 @@ def _scaling(count: int, seed: int, workers: int | None) -> dict:
     for w in (1, workers or os.cpu_count() or 1):
         engine = LocalEngine(w)
         _warm(engine, ("tip",))
-        out[w] = _timed(rows, ("tip",), engine)
+        out[w] = statistics.median(_timed(rows, ("tip",), engine) for _ in range(REPEATS))
         engine.close()
     one, many = out[1], out[max(out)]
     return {"rows": count, "seconds": {str(k): v for k, v in out.items()},

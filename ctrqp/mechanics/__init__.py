@@ -4,7 +4,8 @@
 Runge-Kutta, boundary residual), :mod:`~ctrqp.mechanics.jets` its second-order Taylor
 arithmetic (:mod:`~ctrqp.mechanics.fused` the hand-fused right-hand sides),
 :mod:`~ctrqp.mechanics.shooting` the robust shooting solver (its stages in
-:mod:`~ctrqp.mechanics.stages` and :mod:`~ctrqp.mechanics.folds`),
+:mod:`~ctrqp.mechanics.stages` and :mod:`~ctrqp.mechanics.folds`, the start of a cold
+unloaded solve in :mod:`~ctrqp.mechanics.torsion`),
 :mod:`~ctrqp.mechanics.shape` the solved :class:`Shape` and
 :mod:`~ctrqp.mechanics.stability` its elastic stability (the Jacobi test).
 """

@@ -165,8 +165,7 @@ class Shape:
         m_xy = path[:, 12 + 2 * n:14 + 2 * n]
         ends = q[1::2] + robot.lengths
         present = s[:, None] <= ends[None, :] + 1e-15
-        gj = np.array([t.torsional_stiffness for t in robot.tubes])
-        m_z = np.sum(present * gj[None, :] * torsion, axis=1)
+        m_z = np.sum(present * robot.tube_table[None, :, 1] * torsion, axis=1)
         moment = np.column_stack([m_xy, m_z])
         return cls(robot=robot, q=q, wrench=wrench, s=s, positions=positions,
                    rotations=rotations, theta=theta, torsion=torsion, moment=moment, **solution)

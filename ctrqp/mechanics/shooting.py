@@ -7,8 +7,11 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
    value-only integrations (several times cheaper), while they converge fast;
 1. damped Newton with the exact residual Jacobian ``B_u`` (first-order jets) and a
    backtracking line search, from ``guess`` (a previous :class:`Shape` or ``y_u0``: the
-   warm start follows the equilibrium branch it is given) or, cold and unloaded, from
-   ``y_u0 = 0`` (untwisted tubes, zero base moment -- deterministic);
+   warm start follows the equilibrium branch it is given) or, cold and unloaded, from the
+   solution of the problem reduced to torsion (:mod:`ctrqp.mechanics.torsion`: zero base
+   moment, the base torsions of the unloaded equilibrium; ``y_u0 = 0`` where nothing twists
+   or that reduced Newton fails -- deterministic), which Newton usually accepts without an
+   iteration;
 2. load continuation (first for a cold loaded solve): solve unloaded from the same start,
    then apply the wrench in adaptive increments, each predicted from global equilibrium
    (``m(0) = L + p_tip x F``) and corrected by Newton;
@@ -72,6 +75,7 @@ from ctrqp.mechanics.stages import (
     build,
     check_wrench,
     chord,
+    cold_start,
     continuation,
     converged,
     initial_guess,
@@ -89,6 +93,7 @@ def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
     """Stages 0-7 (see the module notes; without ``fallbacks`` only 0-4: the solver as it was
     before stages 5-7) for validated inputs."""
     yu = initial_guess(robot, guess)
+    start = yu if guess is not None else cold_start(robot, q)  # an unloaded Newton's start
     loaded = bool(np.any(w != 0.0))
     res = stall = None
     method = "chord"
@@ -98,10 +103,10 @@ def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
     if not converged(res):
         method = "newton"
     if not converged(res) and (guess is not None or not loaded):
-        res = search.newton(robot, q, w, yu)
+        res = search.newton(robot, q, w, start)
     if not converged(res) and loaded:
         method = "continuation"
-        res, stall = continuation(robot, q, w, yu, search)
+        res, stall = continuation(robot, q, w, start, search)
     if not converged(res):
         method = "restarts"
         res = restarts(robot, q, w, yu, search)

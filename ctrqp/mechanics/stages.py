@@ -15,11 +15,12 @@ import numpy as np
 import scipy.optimize
 
 from ctrqp.errors import ConfigurationError
-from ctrqp.mechanics import core
+from ctrqp.mechanics import core, torsion
 from ctrqp.mechanics.shape import Shape
 
 __all__ = ["CHORD_ITER", "MAX_ITER", "RESTART_TORSION", "STEP_ITER", "TOLERANCE", "Search",
-           "build", "check_wrench", "chord", "continuation", "converged", "equilibrium_guess",
+           "build", "check_wrench", "chord", "cold_start", "continuation", "converged",
+           "equilibrium_guess",
            "initial_guess", "newton", "ramp", "restart_starts", "restarts", "scipy_root",
            "unknown_scale"]
 
@@ -59,6 +60,13 @@ def initial_guess(robot, guess) -> np.ndarray:
     if arr.shape != (nu,) or not np.all(np.isfinite(arr)):
         raise ConfigurationError(f"guess y_u0 must be {nu} finite numbers, got {arr}")
     return arr
+
+
+def cold_start(robot, q) -> np.ndarray:
+    """``y_u(0)`` from which a cold unloaded Newton starts: the solution of the problem
+    reduced to torsion (:func:`ctrqp.mechanics.torsion.start`; zero where nothing twists or the
+    reduced Newton fails)."""
+    return torsion.start(robot.tube_table, q, robot.max_step, TOLERANCE, MAX_ITER, 20)
 
 
 def newton(robot, q, w, yu, max_iter=MAX_ITER, max_halvings=20):

@@ -2,7 +2,8 @@
 :func:`~ctrqp.mechanics.shooting.solve_shape` would (the same kernels with the same
 arguments, so the same bits), where its first stages find a stable equilibrium:
 
-* cold and unloaded (:func:`cold_shapes`): damped Newton from ``y_u(0) = 0``;
+* cold and unloaded (:func:`cold_shapes`): damped Newton from the solution of the problem
+  reduced to torsion (:func:`ctrqp.mechanics.torsion.start`);
 * warm from the previous row (:func:`warm_shapes`): chord iterations with the previous
   row's ``B_u``, then Newton from its ``y_u(0)`` (``solve_shape(..., guess=previous)``),
   each row the guess of the next;
@@ -18,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ctrqp.mechanics import core
+from ctrqp.mechanics import core, torsion
 from ctrqp.mechanics.conjugate import MAX_PHASE_STEP, jacobi_count, jacobi_count_at
 from ctrqp.mechanics.shape import Shape
 from ctrqp.mechanics.stability import stability_of
@@ -66,10 +67,11 @@ def _keep(store, i, q, w, res, max_step, max_phase_step, tp, method):
 
 @njit(cache=True)
 def cold_rows(tp, qs, todo, max_step, tol, max_iter, max_phase_step):
-    """Newton from ``y_u(0) = 0`` (``max_iter`` iterations, 20 halvings, unloaded) and the
-    Jacobi test of the rows ``todo`` of ``qs``: ``(done, store)``, ``done`` the rows
-    converged on a stable equilibrium (the store: see :func:`_store`)."""
-    m, nu = qs.shape[0], tp.shape[0] + 2
+    """Newton from :func:`~ctrqp.mechanics.torsion.start` (``max_iter`` iterations, 20
+    halvings, unloaded) and the Jacobi test of the rows ``todo`` of ``qs``: ``(done,
+    store)``, ``done`` the rows converged on a stable equilibrium (the store: see
+    :func:`_store`)."""
+    m = qs.shape[0]
     store = _store(tp, qs, todo, max_step)
     w = np.zeros(6)
     done = np.zeros(m, np.bool_)
@@ -77,8 +79,9 @@ def cold_rows(tp, qs, todo, max_step, tol, max_iter, max_phase_step):
         if not todo[i]:
             continue
         try:
-            yu, r, it, Bu, path, ev, ok, nodes = core.newton(tp, qs[i], w, np.zeros(nu),
-                                                             max_step, tol, max_iter, 20)
+            start = torsion.start(tp, qs[i], max_step, tol, max_iter, 20)
+            yu, r, it, Bu, path, ev, ok, nodes = core.newton(tp, qs[i], w, start, max_step, tol,
+                                                             max_iter, 20)
         except Exception:  # a singular B_u in numba's LAPACK call
             continue
         if ok:

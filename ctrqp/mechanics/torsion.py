@@ -1,0 +1,259 @@
+"""The unloaded problem reduced to torsion: the start of a cold unloaded solve.
+
+With no tip wrench the internal moment vanishes everywhere at an equilibrium (``m(s) = 0``:
+nothing loads the robot), so the bending ``u_1xy`` is algebraic in the twist angles and
+only the torsion is left to shoot for (eqs. ode_kinematics, kinematics_relations with
+``m_xy^b = 0``)::
+
+    u_1xy = sum_i E I_i kappa_i [cos theta_i, sin theta_i] / sum E I_i        (theta_1 = 0)
+    u_iz' = -(kappa_i E I_i / G J_i) u_iy,   u_iy = [-sin theta_i, cos theta_i] . u_1xy
+    theta_i' = u_iz - u_1z
+
+with ``n`` unknowns ``u_iz(0)`` and the conditions ``u_iz(s_e,i) = 0``. At a solution the
+total torque ``sum G J_i u_iz`` vanishes along the robot and the full model's bending
+moment stays zero, so ``y_u(0) = [u_z(0), 0, 0]`` solves the full boundary problem too
+(to its discretisation, which is the same here: the same segments, steps and tableau
+:data:`~ctrqp.mechanics.core.TABLEAU`). :func:`predict` solves this small problem by damped
+Newton (``2n - 1`` states and ``n`` tangent columns in place of ``13 + 2n`` states with ``n + 2``
+columns): the full Newton of :mod:`ctrqp.mechanics.stages` then starts from its solution and
+usually accepts it without an iteration.
+
+Where no two curved sections overlap (:func:`twisted` is false) nothing twists: ``u_z = 0``,
+``theta_i = alpha_i - alpha_1``, the start is ``y_u(0) = 0`` without an integration, and the
+backbone is a chain of circular arcs whose tip frame :func:`untwisted_poses` gives in closed
+form (each arc ``exp(l_g u_g^)``, ``u_g`` the constant bending of segment ``g``). That
+equilibrium is the only one and it is stable: the energy reduced to the twist angles is then
+``sum_i G J_i / 2 int theta_i'^2 ds`` plus a constant, strictly convex with the base angles
+fixed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ctrqp.mechanics import core
+from ctrqp.mechanics.jets import FASTMATH
+
+__all__ = ["predict", "residual", "start", "twisted", "untwisted_poses"]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def twisted(curved):
+    """Whether some segment has two curved tubes (``curved`` of
+    :func:`~ctrqp.mechanics.core.layout`): elsewhere the unloaded equilibrium has no twist."""
+    for g in range(curved.shape[0]):
+        count = 0
+        for i in range(curved.shape[1]):
+            count += curved[g, i]
+        if count > 1:
+            return True
+    return False
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _coefficients(tp, present, curved, g, length, co):
+    """Rows of ``co`` for segment ``g``: ``E I_i kappa_i / sum E I`` of the curved tubes,
+    ``-length kappa_i E I_i / G J_i`` of the curved tubes, ``length`` where tube ``i`` is
+    present (zeros elsewhere)."""
+    K = 0.0
+    for i in range(tp.shape[0]):
+        if present[g, i]:
+            K += tp[i, 0]
+    for i in range(tp.shape[0]):
+        bent = curved[g, i]
+        co[0, i] = tp[i, 0] * tp[i, 2] / K if bent else 0.0
+        co[1, i] = -length * tp[i, 2] * tp[i, 0] / tp[i, 1] if bent else 0.0
+        co[2, i] = length if present[g, i] else 0.0
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _rhs(co, x, out, wk):
+    """``out = length f(x)`` and its tangent columns on a segment of coefficients ``co``
+    (:func:`_coefficients`); ``x`` rows ``[theta_2..theta_n, u_1z..u_nz]``, columns ``[value,
+    d/du_1z(0) .. d/du_nz(0)]``; ``wk`` (4 x (1 + n)) scratch: ``u_x``, ``u_y`` by column,
+    ``sin``, ``cos theta_i`` by tube."""
+    n = co.shape[1]
+    nc = x.shape[1]
+    wk[0, 0] = co[0, 0]
+    wk[1, 0] = 0.0
+    for k in range(1, nc):
+        wk[0, k] = 0.0
+        wk[1, k] = 0.0
+    for i in range(1, n):
+        w = co[0, i]
+        if w != 0.0:
+            s, c = math.sin(x[i - 1, 0]), math.cos(x[i - 1, 0])
+            wk[2, i], wk[3, i] = s, c
+            wk[0, 0] += w * c
+            wk[1, 0] += w * s
+            for k in range(1, nc):
+                wk[0, k] -= w * s * x[i - 1, k]
+                wk[1, k] += w * c * x[i - 1, k]
+    for k in range(nc):
+        out[n - 1, k] = co[1, 0] * wk[1, k]
+    for i in range(1, n):
+        row = n - 1 + i
+        a = co[1, i]
+        if a == 0.0:
+            for k in range(nc):
+                out[row, k] = 0.0
+            continue
+        s, c = wk[2, i], wk[3, i]
+        ds = s * wk[1, 0] + c * wk[0, 0]
+        out[row, 0] = a * (c * wk[1, 0] - s * wk[0, 0])
+        for k in range(1, nc):
+            out[row, k] = a * (c * wk[1, k] - s * wk[0, k] - x[i - 1, k] * ds)
+    for i in range(1, n):
+        for k in range(nc):
+            out[i - 1, k] = co[2, i] * (x[n - 1 + i, k] - x[n - 1, k])
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def residual(tp, q, uz, max_step):
+    """``(b, B)``: the torsion at the tube ends ``b_i = u_iz(s_e,i)`` of the reduced problem
+    from ``u_z(0) = uz`` and ``B = d b / d u_z(0)``, on the full model's grid and tableau."""
+    n = tp.shape[0]
+    ns = 2 * n - 1
+    nc = 1 + n
+    A, bw = core.TABLEAU
+    stages = bw.shape[1]
+    _, _, present, curved, nominal = core.layout(tp, q)
+    x = np.zeros((ns, nc))
+    for i in range(n):
+        x[n - 1 + i, 0] = uz[i]
+        x[n - 1 + i, 1 + i] = 1.0
+    for i in range(1, n):  # theta_i(0) = alpha_i - alpha_1 - (beta_i u_iz(0) - beta_1 u_1z(0))
+        x[i - 1, 0] = q[2 * i] - q[0] - q[2 * i + 1] * uz[i] + q[1] * uz[0]
+        x[i - 1, 1] = q[1]
+        x[i - 1, 1 + i] = -q[2 * i + 1]
+    kk = np.zeros((stages, ns, nc))
+    xt = np.empty((ns, nc))
+    wk = np.zeros((4, nc))
+    co = np.zeros((3, n))
+    for g in range(nominal.shape[0]):
+        nsteps = core.steps_of(tp, nominal, curved, g, max_step)
+        h = 1.0 / nsteps
+        _coefficients(tp, present, curved, g, nominal[g], co)
+        for _ in range(nsteps):
+            for j in range(stages):
+                for r in range(ns):
+                    for k in range(nc):
+                        v = x[r, k]
+                        for m in range(j):
+                            v += h * A[j, m] * kk[m, r, k]
+                        xt[r, k] = v
+                _rhs(co, xt, kk[j], wk)
+            for r in range(ns):
+                for k in range(nc):
+                    v = x[r, k]
+                    for j in range(stages):
+                        v += h * bw[0, j] * kk[j, r, k]
+                    x[r, k] = v
+    return x[n - 1:, 0].copy(), x[n - 1:, 1:].copy()
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def predict(tp, q, max_step, tol, max_iter, max_halvings):
+    """Damped Newton on the reduced problem from ``u_z(0) = 0`` (Armijo backtracking on
+    ``|b|^2``, as :func:`~ctrqp.mechanics.core.newton`): ``(u_z(0), converged)``."""
+    n = tp.shape[0]
+    uz = np.zeros(n)
+    b, B = residual(tp, q, uz, max_step)
+    sq = np.sum(b * b)
+    for _ in range(max_iter):
+        if not sq < np.inf:
+            return uz, False
+        if np.max(np.abs(b)) <= tol:
+            return uz, True
+        delta = np.linalg.solve(B, -b)
+        t = 1.0
+        accepted = False
+        for _ in range(max_halvings + 1):
+            trial = uz + t * delta
+            b2, B2 = residual(tp, q, trial, max_step)
+            sq2 = np.sum(b2 * b2)
+            if sq2 <= (1.0 - 1e-4 * t) * sq:
+                uz, b, B, sq = trial, b2, B2, sq2
+                accepted = True
+                break
+            t *= 0.5
+        if not accepted:
+            return uz, False
+    return uz, bool(np.max(np.abs(b)) <= tol)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def start(tp, q, max_step, tol, max_iter, max_halvings):
+    """The start ``y_u(0)`` of a cold unloaded Newton: zero where the configuration has no
+    twist (:func:`twisted`) or the reduced Newton fails, else ``[u_z(0), 0, 0]`` from
+    :func:`predict`."""
+    yu = np.zeros(tp.shape[0] + 2)
+    if not twisted(core.layout(tp, q)[3]):
+        return yu
+    try:
+        uz, ok = predict(tp, q, max_step, tol, max_iter, max_halvings)
+    except Exception:  # a singular B in numba's LAPACK call
+        return yu
+    if ok:
+        yu[:tp.shape[0]] = uz
+    return yu
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _arc(R, p, ux, uy, length):
+    """Advance the frame ``(R, p)`` in place along an arc of constant bending ``(ux, uy, 0)``
+    (body frame) and arc length ``length``: ``p += R d``, ``R = R exp(length u^)``."""
+    k = math.hypot(ux, uy)
+    if k * length == 0.0:
+        for r in range(3):
+            p[r] += length * R[r, 2]
+        return
+    ax, ay = ux / k, uy / k
+    sn, cs = math.sin(k * length), math.cos(k * length)
+    d0, d1, d2 = ay * (1.0 - cs) / k, -ax * (1.0 - cs) / k, sn / k
+    # exp(t a^) for a = (ax, ay, 0): I + sin a^ + (1 - cos) a^2
+    E = np.empty((3, 3))
+    E[0, 0], E[0, 1], E[0, 2] = 1.0 - (1.0 - cs) * ay * ay, (1.0 - cs) * ax * ay, sn * ay
+    E[1, 0], E[1, 1], E[1, 2] = (1.0 - cs) * ax * ay, 1.0 - (1.0 - cs) * ax * ax, -sn * ax
+    E[2, 0], E[2, 1], E[2, 2] = -sn * ay, sn * ax, cs
+    for r in range(3):
+        p[r] += R[r, 0] * d0 + R[r, 1] * d1 + R[r, 2] * d2
+    R[:] = R @ E
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def untwisted_poses(tp, qs, todo):
+    """Closed-form tip frames of the unloaded rows ``todo`` of ``qs`` that nothing twists
+    (:func:`twisted` false): ``(done, tips (m x 3), rotations (m x 3 x 3))``, ``done`` the rows
+    computed (the others are left zero)."""
+    m, n = qs.shape[0], tp.shape[0]
+    done = np.zeros(m, np.bool_)
+    tips = np.zeros((m, 3))
+    rotations = np.zeros((m, 3, 3))
+    for row in range(m):
+        if not todo[row]:
+            continue
+        q = qs[row]
+        _, _, present, curved, nominal = core.layout(tp, q)
+        if twisted(curved):
+            continue
+        R = rotations[row]
+        c, s = math.cos(q[0]), math.sin(q[0])
+        R[0, 0], R[0, 1], R[1, 0], R[1, 1], R[2, 2] = c, -s, s, c, 1.0
+        for g in range(nominal.shape[0]):
+            K = 0.0
+            for i in range(n):
+                if present[g, i]:
+                    K += tp[i, 0]
+            ux = uy = 0.0
+            for i in range(n):
+                if curved[g, i]:
+                    w = tp[i, 0] * tp[i, 2] / K
+                    ux += w * math.cos(q[2 * i] - q[0])
+                    uy += w * math.sin(q[2 * i] - q[0])
+            _arc(R, tips[row], ux, uy, nominal[g])
+        done[row] = True
+    return done, tips, rotations
