@@ -134,3 +134,17 @@ def test_warm_rows_are_the_row_by_row_warm_starts_bit_for_bit(robot, wrench):
             assert out["residual"][i] == shape.residual
             assert out["status"][i] == (code if code != st.OK or shape.stable else st.UNSTABLE)
             prev = shape
+
+
+def test_bench_map_rows_case_times_each_quantity_set():
+    from ctrqp.bench.maps import bench_map, table
+
+    data = bench_map(samples=24, hessian_samples=6, parts=("rows",))
+    rows = data["rows"]
+    assert rows["codes"] == ["ctrqp"]
+    for name, count in (("tip", 24), ("jvmi", 24), ("hessian", 6)):
+        assert rows[name]["rows"] == count and rows[name]["ms_per_row"]["ctrqp"] > 0.0
+        assert rows[name]["speedup"] == 1.0
+    assert "rows     jvmi, 24 rows, one process: ms per row ctrqp" in table(data)
+    with pytest.raises(ValueError, match="unknown cases"):
+        bench_map(parts=("rowz",))

@@ -12,7 +12,11 @@ cases include the start:
 * ``dask``: tip only on a Dask ``LocalCluster`` of one process per core against the local
   engine (both warm, and the cluster's start);
 * ``memory``: the peak resident memory of a fresh process that streams a tip-only map of
-  N rows to ``.npz`` (its own, and the largest of its workers'), for each N.
+  N rows to ``.npz`` (its own, and the largest of its workers'), for each N;
+* ``rows``: the time per row of one process (``engine="serial"``, no worker start) for each
+  of tip, jvmi and hessian; with ``baseline`` (an importable copy of an earlier ctrqp, see
+  :func:`ctrqp.bench.common.codes`) both codes alternate on the same rows, :data:`REPEATS`
+  rounds, medians and the ratio (steadier than the engine cases on a shared machine).
 
 Benchmarks are not tests: nothing here asserts a time.
 """
@@ -33,12 +37,13 @@ from pathlib import Path
 import ctrqp.batch as cb
 from ctrqp.batch.dask_engine import DaskEngine
 from ctrqp.batch.engines import LocalEngine
+from ctrqp.bench.common import codes, module
 from ctrqp.robot import paper_robot
 
 __all__ = ["CASES", "bench_map", "table"]
 
-CASES = ("tip", "jvmi", "hessian", "scaling", "dask", "memory")
-"""The cases, in the order they run."""
+CASES = ("tip", "jvmi", "hessian", "scaling", "dask", "rows", "memory")
+"""The cases, in the order they run (``rows`` and ``memory`` only when asked for)."""
 
 REPEATS = 3
 """Calls of a warm case; the median is reported (one call varied by up to 2x on the shared
@@ -104,6 +109,30 @@ def _dask(count: int, seed: int, workers: int | None) -> dict:
             "ratio": t_dask / t_local, "dashboard": dashboard}
 
 
+def _rows(count: int, hessian_count: int, seed: int, baseline: str | None) -> dict:
+    pkgs = codes(baseline)
+    batches = [module(pkg, "batch") for pkg in pkgs]
+    robots = [pkg.paper_robot() for pkg in pkgs]
+    out: dict = {"codes": [pkg.__name__ for pkg in pkgs]}
+    for name, quantities in QUANTITIES.items():
+        n = hessian_count if name == "hessian" else count
+        times: list[list[float]] = [[] for _ in pkgs]
+        for batch, robot in zip(batches, robots, strict=True):  # compile / load the kernels
+            batch.evaluate(robot, batch.Samples(robot, 64, 99), quantities=quantities,
+                           engine="serial", progress=False)
+        for _ in range(REPEATS):
+            for k, (batch, robot) in enumerate(zip(batches, robots, strict=True)):
+                rows = batch.Samples(robot, n, seed)
+                t0 = time.perf_counter()
+                batch.evaluate(robot, rows, quantities=quantities, engine="serial",
+                               progress=False)
+                times[k].append(time.perf_counter() - t0)
+        ms = [1e3 * statistics.median(t) / n for t in times]
+        out[name] = {"rows": n, "ms_per_row": dict(zip(out["codes"], ms, strict=True)),
+                     "speedup": ms[-1] / ms[0]}
+    return out
+
+
 def _memory(counts: Sequence[int], seed: int) -> dict:
     out = {}
     for n in counts:
@@ -118,9 +147,10 @@ def _memory(counts: Sequence[int], seed: int) -> dict:
 def bench_map(*, samples: int = 4000, seed: int = 0, workers: int | None = None,
               hessian_samples: int = 2000, memory: Sequence[int] = (20_000, 100_000),
               parts: Sequence[str] | None = None, quiet: bool = True,
-              json_path: str | None = None) -> dict:
-    """Run the cases ``parts`` (default: all but ``memory``); returns their figures."""
-    parts = tuple(parts or CASES[:-1])
+              json_path: str | None = None, baseline: str | None = None) -> dict:
+    """Run the cases ``parts`` (default: all but ``rows`` and ``memory``); returns their
+    figures (``baseline``: see the ``rows`` case)."""
+    parts = tuple(parts or CASES[:-2])
     unknown = sorted(set(parts) - set(CASES))
     if unknown:
         raise ValueError(f"unknown cases {unknown} (available: {', '.join(CASES)})")
@@ -136,6 +166,8 @@ def bench_map(*, samples: int = 4000, seed: int = 0, workers: int | None = None,
             data[part] = _scaling(samples, seed, workers)
         elif part == "dask":
             data[part] = _dask(samples, seed, workers)
+        elif part == "rows":
+            data[part] = _rows(samples, hessian_samples, seed, baseline)
         else:
             data[part] = _memory(memory, seed)
     return data
@@ -160,6 +192,14 @@ def table(data: dict) -> str:
         lines.append(f"  dask     tip only, {d['rows']} rows: local {d['local_s']:.2f} s, "
                      f"LocalCluster {d['dask_s']:.2f} s (x{d['ratio']:.2f}; cluster start "
                      f"{d['cluster_start_s']:.1f} s), dashboard {d['dashboard']}")
+    if "rows" in data:
+        d = data["rows"]
+        for name in QUANTITIES:
+            ms = ", ".join(f"{k} {v:.3f}" for k, v in d[name]["ms_per_row"].items())
+            ratio = (f" (this code x{d[name]['speedup']:.2f} faster)" if len(d["codes"]) > 1
+                     else "")
+            lines.append(f"  rows     {name}, {d[name]['rows']} rows, one process: ms per row "
+                         f"{ms}{ratio}")
     for n, d in data.get("memory", {}).items():
         lines.append(f"  memory   tip only, {int(n):>8d} rows streamed to .npz: peak RSS "
                      f"{d['parent_mb']:.0f} MB (process), {d['worker_mb']:.0f} MB (largest "

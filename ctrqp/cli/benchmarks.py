@@ -167,7 +167,8 @@ def bench_map(args) -> int:
     _start(args)
     parts = tuple(args.parts.split(",")) if args.parts else None
     data = run(parts=parts, quiet=not progress(args),
-               **_given(args, "samples", "seed", "workers", "hessian_samples", "memory"))
+               **_given(args, "samples", "seed", "workers", "hessian_samples", "memory",
+                        "baseline"))
     say(args, table(data))
     _write_json(args, data)
     return 0
