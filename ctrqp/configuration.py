@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ctrqp.derivatives import Kinematics, kinematics_at, with_stability
+from ctrqp.derivatives import Hessians, Kinematics, kinematics_at, with_stability
 from ctrqp.description import RobotDescription
 from ctrqp.errors import ConfigurationError
 from ctrqp.mechanics.shape import Shape
@@ -78,9 +78,10 @@ class Configuration:
         """The tip position (m)."""
         return self.shape.tip_position
 
-    def kinematics(self, hessians: bool = False, points: Sequence[float] = (), *,
+    def kinematics(self, hessians: Hessians = False, points: Sequence[float] = (), *,
                    stability: bool = False) -> Kinematics:
-        """Jacobians (and with ``hessians`` their q-derivatives) at the shape, with the body
+        """Jacobians (and with ``hessians`` their q-derivatives; ``"J"``: of ``J`` alone, see
+        :data:`~ctrqp.derivatives.JACOBIAN_ONLY`) at the shape, with the body
         points ``points`` (arc lengths, m) and, with ``stability``, the elastic stability
         measure and its q-gradient (:func:`~ctrqp.derivatives.with_stability`).
 
@@ -89,7 +90,7 @@ class Configuration:
         """
         wanted = sorted(float(s) for s in points)
         for k, kin in enumerate(self._cache):
-            if (kin.hessians or not hessians) and _covers(kin.points, wanted):
+            if kin.covers(hessians) and _covers(kin.points, wanted):
                 if stability and kin.stability_gradient is None:
                     kin = self._cache[k] = with_stability(kin)
                 return kin

@@ -10,7 +10,10 @@ Two integrations of the jet core after the shape is solved:
    for the pairs (q_a, q_b) and (q_a, w_m) (eq. DU restricted to the pairs the Hessians
    need). Eliminating ``d^2 y_u / dx_a dx_b = -B_u^-1 b_xx[d_a, d_b]`` gives the total
    second derivatives of the state, equivalent to eqs. grad_J_C and hessian_intermedia but
-   with 57 instead of 153 second-order directions for three tubes.
+   with 57 instead of 153 second-order directions for three tubes. With
+   ``hessians=JACOBIAN_ONLY`` the pass runs along the q directions alone, the pairs (q_a,
+   q_b) (21 for three tubes), and gives ``dJ`` without ``dC`` (what the manipulability
+   gradients and the drift bound of a control step need, unless a task uses the compliance).
 
 Twists follow the paper: ``J = [((d_q1 g) g^-1)^vee ...]`` with ``xi = [v, omega]``; the tip
 position Jacobian ``Jp = dp/dq`` is reported separately (``p-dot = v + omega x p``).
@@ -22,6 +25,7 @@ import dataclasses
 import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Final, Literal
 
 import numpy as np
 from numba import njit
@@ -31,6 +35,14 @@ from ctrqp.mechanics import core
 from ctrqp.mechanics.shape import Shape
 from ctrqp.mechanics.shooting import solve_shape
 
+JACOBIAN_ONLY: Final = "J"
+"""``hessians=JACOBIAN_ONLY``: the q-derivatives of ``J`` (and ``Jp``) without those of ``C``
+(``dC``, ``dCp`` are ``None``); about 40 % of the second-order pass is saved."""
+
+Hessians = bool | Literal["J"]
+"""What ``hessians`` asks for: ``False`` none, ``True`` ``dJ`` and ``dC``, ``"J"``
+(:data:`JACOBIAN_ONLY`) ``dJ`` alone."""
+
 
 @dataclass(frozen=True)
 class Kinematics:
@@ -39,7 +51,8 @@ class Kinematics:
     Tip quantities: ``J`` (6 x 2n spatial Jacobian), ``C`` (6 x 6 compliance, columns for
     ``[F, L]``), ``Jp`` (3 x 2n, ``dp/dq``), ``Cp`` (3 x 6, ``dp/dw``). With ``hessians``:
     ``dJ`` (6 x 2n x 2n, ``dJ[:, :, k] = dJ/dq_k``), ``dC`` (6 x 6 x 2n), ``dJp`` (3 x 2n x 2n),
-    ``dCp`` (3 x 6 x 2n); otherwise ``None``.
+    ``dCp`` (3 x 6 x 2n); otherwise ``None`` (``dC``, ``dCp`` also with
+    ``hessians=JACOBIAN_ONLY``).
 
     Body points at arc lengths ``points`` (m,): ``point_positions`` (m x 3),
     ``point_rotations`` (m x 3 x 3), ``point_J`` (m x 6 x 2n), ``point_Jp`` (m x 3 x 2n) and
@@ -84,8 +97,14 @@ class Kinematics:
 
     @property
     def hessians(self) -> bool:
-        """Whether the q-derivatives were computed."""
+        """Whether the q-derivatives of ``J`` were computed."""
         return self.dJ is not None
+
+    def covers(self, hessians: Hessians) -> bool:
+        """Whether these kinematics hold the derivatives that ``hessians`` asks for."""
+        if isinstance(hessians, str):  # JACOBIAN_ONLY
+            return self.dJ is not None
+        return self.dC is not None or not hessians
 
 
 def check_points(shape: Shape, points: Sequence[float] | None) -> np.ndarray:
@@ -217,22 +236,25 @@ def first_pass(Y, b, Yp, m):
 
 @njit(cache=True)
 def second_pass(Y2, b2, Yp2, states, Bu, index, nq, m):
-    """After pass 2 (second order along the total directions): ``d^2 y_u(0) / dx_a dx_b =
-    -B_u^-1 b_xx``, the total second derivatives of every state and their twist / position
-    q-derivatives (:func:`second_order_twists`), row 0 the tip."""
+    """After pass 2 (second order along the ``m`` total directions): ``d^2 y_u(0) / dx_a dx_b
+    = -B_u^-1 b_xx``, the total second derivatives of every state and their twist / position
+    q-derivatives (:func:`second_order_twists`), row 0 the tip; ``states`` the pass-1 jets,
+    whose last ``n + 2`` columns are along ``y_u(0)``."""
     Zab = -np.linalg.solve(Bu, np.ascontiguousarray(b2[:, 1 + m:]))
     count = Yp2.shape[0] + 1
+    nu = Bu.shape[0]
     dT = np.empty((count, 6, m, nq))
     dP = np.empty((count, 3, m, nq))
     for j in range(count):
         Y2j = Y2 if j == 0 else Yp2[j - 1]
-        total = Y2j[:, 1 + m:] + np.ascontiguousarray(states[j][:, 1 + m:]) @ Zab
+        u = states[j].shape[1] - nu
+        total = Y2j[:, 1 + m:] + np.ascontiguousarray(states[j][:, u:]) @ Zab
         dT[j], dP[j] = second_order_twists(Y2j[:, 0].copy(), np.ascontiguousarray(
             Y2j[:, 1:1 + m]), total, index, nq)
     return dT, dP
 
 
-def kinematics(robot, q, wrench=None, *, hessians: bool = False,
+def kinematics(robot, q, wrench=None, *, hessians: Hessians = False,
                points: Sequence[float] | None = None, guess=None) -> Kinematics:
     """Solve the shape and propagate derivatives; see :class:`Kinematics` and the module notes.
 
@@ -242,7 +264,7 @@ def kinematics(robot, q, wrench=None, *, hessians: bool = False,
     return kinematics_at(shape, hessians=hessians, points=points)
 
 
-def kinematics_at(shape: Shape, *, hessians: bool = False,
+def kinematics_at(shape: Shape, *, hessians: Hessians = False,
                   points: Sequence[float] | None = None) -> Kinematics:
     """Derivative propagation at an already solved ``shape``. Where the shape's Jacobi test
     is not computed yet, the first-order pass keeps its Jacobi fields for it
@@ -263,7 +285,7 @@ def kinematics_at(shape: Shape, *, hessians: bool = False,
     return propagate(shape, integrate, hessians=hessians, points=points)
 
 
-def propagate(shape: Shape, integrate, *, hessians: bool = False,
+def propagate(shape: Shape, integrate, *, hessians: Hessians = False,
               points: Sequence[float] | None = None) -> Kinematics:
     """The two passes of the module notes with the integrator ``integrate(S1, R, points) ->
     (Y_tip, b, Y_points, rhs_evaluations)`` (seeds and second-order rows as in
@@ -287,16 +309,21 @@ def propagate(shape: Shape, integrate, *, hessians: bool = False,
     point_p = Yp[:, 9:12, 0].copy()
 
     dJ = dC = dJp = dCp = point_dJ = point_dJp = None
+    if hessians not in (False, True, JACOBIAN_ONLY):
+        raise ConfigurationError(f"hessians must be False, True or {JACOBIAN_ONLY!r}, got "
+                                 f"{hessians!r}")
     if hessians:
-        # pass 2: second order along the total directions d_k = [e_k; Z_k]
-        S1 = np.vstack([np.eye(m), Z])
+        # pass 2: second order along the total directions d_k = [e_k; Z_k] (q only for "J")
+        m2 = nq if hessians == JACOBIAN_ONLY else m
+        S1 = np.vstack([np.eye(m)[:, :m2], Z[:, :m2]])
         Y2, b2, Yp2, evals2 = integrate(S1, nq, pts[order])
         evals += evals2
         second, second_p = second_pass(Y2, b2, np.ascontiguousarray(Yp2[back]), states,
-                                       np.ascontiguousarray(b[:, 1 + m:]), pair_index(nq, m),
-                                       nq, m)
-        dJ, dC, dJp, dCp = (second[0, :, :nq], second[0, :, nq:], second_p[0, :, :nq],
-                            second_p[0, :, nq:])
+                                       np.ascontiguousarray(b[:, 1 + m:]), pair_index(nq, m2),
+                                       nq, m2)
+        dJ, dJp = second[0, :, :nq], second_p[0, :, :nq]
+        if m2 == m:
+            dC, dCp = second[0, :, nq:], second_p[0, :, nq:]
         point_dJ, point_dJp = second[1:, :, :nq], second_p[1:, :, :nq]
 
     return Kinematics(shape=shape, J=J, C=C, Jp=Jp, Cp=Cp, dJ=dJ, dC=dC, dJp=dJp, dCp=dCp,

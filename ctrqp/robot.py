@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ctrqp.derivatives import Kinematics, kinematics_at, with_stability
+from ctrqp.derivatives import Hessians, Kinematics, kinematics_at, with_stability
 from ctrqp.description import DEFAULT_MAX_STEP, ENDS_TOLERANCE, RobotDescription, Tube
 from ctrqp.errors import RobotDefinitionError
 from ctrqp.mechanics.shape import Shape
@@ -51,10 +51,11 @@ class Robot(RobotDescription):
                            fallbacks=fallbacks, prefer_stable=prefer_stable)
 
     def kinematics(self, q: ArrayLike, wrench: ArrayLike | None = None,
-                   *, hessians: bool = False, points: Sequence[float] | None = None,
+                   *, hessians: Hessians = False, points: Sequence[float] | None = None,
                    guess: Guess = None, stability: bool = False) -> Kinematics:
         """Shape, spatial Jacobian ``J``, compliance ``C`` (and with ``hessians`` their
-        q-derivatives) by derivative propagation (eqs. Jacob_derive, grad_J_C); with
+        q-derivatives; ``hessians="J"``: those of ``J`` alone) by derivative propagation
+        (eqs. Jacob_derive, grad_J_C); with
         ``stability`` also ``kin.stability``, ``kin.stability_index`` and
         ``kin.stability_gradient``."""
         shape = solve_shape(self, q, wrench, guess=guess)

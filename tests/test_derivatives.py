@@ -245,3 +245,34 @@ def test_first_order_only_has_no_hessians(case):
     assert k1.dJ is None and not k1.hessians
     assert np.allclose(k1.J, kin.J, rtol=0, atol=1e-12 * np.abs(kin.J).max())
     assert np.allclose(k1.C, kin.C, rtol=1e-12, atol=0)
+
+
+def test_jacobian_only_hessians_equal_the_full_set(case):
+    _, kin = case
+    kj = kinematics_at(kin.shape, hessians="J", points=kin.points)
+    assert kj.dC is None and kj.dCp is None and kj.hessians
+    assert kj.covers("J") and kj.covers(False) and not kj.covers(True)
+    assert kin.covers(True) and kin.covers("J")
+    for name in ("dJ", "dJp", "point_dJ", "point_dJp", "J", "C", "point_J"):
+        ref = getattr(kin, name)
+        assert np.allclose(getattr(kj, name), ref, rtol=0, atol=1e-12 * np.abs(ref).max()), name
+    assert kj.rhs_evaluations == kin.rhs_evaluations  # the same grids, fewer directions
+    with pytest.raises(ctrqp.ConfigurationError, match="hessians must be"):
+        kinematics_at(kin.shape, hessians="C")
+
+
+def test_configuration_and_stacks_ask_for_the_hessians_they_need(robot):
+    from ctrqp import tasks
+
+    cfg = ctrqp.Configuration(robot, robot.q_from([0.3, 2.0, -1.0], [0.0251, 0.0203, 0.0752]))
+    vmi, cmi = tasks.Manipulability("vmi"), tasks.Manipulability("cmi")
+    assert tasks.hessians_needed([tasks.JointLimits(robot)]) is False
+    assert tasks.hessians_needed([vmi]) == "J" and tasks.hessians_needed([vmi, cmi]) is True
+    kj = tasks.stack_kinematics(cfg, [vmi])
+    assert kj.dJ is not None and kj.dC is None and vmi.objective(kj) is not None
+    with pytest.raises(ctrqp.ConfigurationError, match="Hessians of C"):
+        cmi.objective(kj)
+    assert cfg.kinematics(hessians="J") is kj  # cached
+    full = tasks.stack_kinematics(cfg, [vmi, cmi])
+    assert full is not kj and full.dC is not None and cmi.objective(full) is not None
+    assert cfg.kinematics(hessians="J") is full  # the full set covers "J"

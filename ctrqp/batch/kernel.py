@@ -44,7 +44,7 @@ import numpy as np
 
 from ctrqp.batch import status as st
 from ctrqp.batch.quantities import FIRST, QUANTITIES, SECOND, columns, order_needed
-from ctrqp.derivatives import kinematics_at
+from ctrqp.derivatives import JACOBIAN_ONLY, Hessians, kinematics_at
 from ctrqp.errors import ConfigurationError, ConvergenceError, CtrqpError, CtrqpWarning
 from ctrqp.mechanics.shape import Shape
 from ctrqp.mechanics.shooting import solve_shape
@@ -98,7 +98,10 @@ def _solve(robot, q, w, prev: Shape | None, start: str) -> tuple[Shape, int]:
 def _fill(out: dict, i: int, names: Sequence[str], shape: Shape, hessians: int,
           directions: Mapping[str, np.ndarray]) -> bool:
     """Write the quantities of row ``i``; False when one of them failed (left NaN)."""
-    kin = kinematics_at(shape, hessians=hessians == SECOND) if hessians >= FIRST else None
+    wanted: Hessians = False
+    if hessians == SECOND:
+        wanted = True if "dC" in names else JACOBIAN_ONLY
+    kin = kinematics_at(shape, hessians=wanted) if hessians >= FIRST else None
     ok = True
     for name in names:
         try:

@@ -18,7 +18,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from ctrqp.configuration import Configuration
-from ctrqp.derivatives import Kinematics
+from ctrqp.derivatives import JACOBIAN_ONLY, Hessians, Kinematics
 from ctrqp.tasks.base import (
     POINT_TOLERANCE,
     AdaptiveGain,
@@ -55,6 +55,7 @@ __all__ = [
     "TipPosition",
     "VelocityLimits",
     "check_stack",
+    "hessians_needed",
     "merge_points",
     "needs_hessians",
     "prepare",
@@ -68,6 +69,15 @@ __all__ = [
 def needs_hessians(stack: Sequence[Task]) -> bool:
     """Whether any task of the stack needs the q-derivatives of the Jacobians."""
     return any(task.needs_hessians for task in check_stack(stack))
+
+
+def hessians_needed(stack: Sequence[Task]) -> Hessians:
+    """The ``hessians`` argument the stack's kinematics need: ``False``, ``"J"``
+    (:data:`~ctrqp.derivatives.JACOBIAN_ONLY`: no task uses the compliance's derivatives) or
+    ``True``."""
+    if not needs_hessians(stack):
+        return False
+    return True if any(task.needs_compliance_hessians for task in stack) else JACOBIAN_ONLY
 
 
 def stack_points(shape, stack: Sequence[Task]) -> list[float]:
@@ -92,7 +102,7 @@ def stack_kinematics(cfg: Configuration, stack: Sequence[Task],
     cache when it has them."""
     points = merge_points([*stack_points(cfg.shape, stack), *extra_points])
     stability = any(task.needs_stability for task in stack)
-    return cfg.kinematics(hessians=needs_hessians(stack), points=points, stability=stability)
+    return cfg.kinematics(hessians=hessians_needed(stack), points=points, stability=stability)
 
 
 def prepare(robot, q, stack: Sequence[Task], wrench=None, guess=None) -> Kinematics:

@@ -9,7 +9,8 @@ A task is a :class:`Task` with a ``name`` and any of the following (the base cla
     :class:`~ctrqp.configuration.Configuration` computes the kinematics with the union of
     every task's points (:func:`ctrqp.tasks.stack_kinematics`).
 ``needs_hessians``
-    ``True`` when the task needs ``dJ/dq`` (manipulability gradients).
+    ``True`` when the task needs ``dJ/dq`` (manipulability gradients);
+    ``needs_compliance_hessians`` also ``dC/dq`` (compliance indices).
 ``equality(kin, dt) -> Equality | None``
     Rows ``A q-dot = b`` (eq. primary_constr).
 ``weight(kin) -> np.ndarray | None``
@@ -226,6 +227,8 @@ class Task:
 
     #: Whether the task needs the q-derivatives of the Jacobians.
     needs_hessians: ClassVar[bool] = False
+    #: Whether it needs those of the compliance too (an instance may set it).
+    needs_compliance_hessians: bool = False
     #: Whether the task needs the elastic stability measure and its gradient.
     needs_stability: ClassVar[bool] = False
     #: The task's type in task files (``[[tasks]] type = ...``); ``None``: not in files.

@@ -88,6 +88,7 @@ class Manipulability(Task):
                                       f"{kind!r}")
         super().__init__(name=kind if name is None else name)
         self.kind = kind
+        self.needs_compliance_hessians = kind in ("cmi", "compliance")
         try:
             self.gain = float(gain)
         except (TypeError, ValueError):
@@ -167,10 +168,11 @@ class Manipulability(Task):
     def index(self, kin) -> mi.IndexValue | None:
         """The index and its gradient at ``kin`` (``None`` when it does not apply now, e.g. a
         body VMI whose obstacle is inactive)."""
-        if kin.dJ is None:
+        if kin.dJ is None or (self.needs_compliance_hessians and kin.dC is None):
             raise ConfigurationError(
-                f"task {self.name!r} needs the Hessians: compute the kinematics with "
-                "hessians=True (ctrqp.tasks.prepare does)")
+                f"task {self.name!r} needs the Hessians"
+                f"{' of C' if self.needs_compliance_hessians else ''}: compute the kinematics "
+                "with hessians=True (ctrqp.tasks.stack_kinematics does)")
         position = self.jacobian == "position"
         if self.kind == "vmi":
             J, dJ = (kin.Jp, kin.dJp) if position else (kin.J, kin.dJ)
