@@ -24,7 +24,7 @@ from ctrqp.derivatives import Hessians, Kinematics, kinematics_at, with_stabilit
 from ctrqp.description import RobotDescription
 from ctrqp.errors import ConfigurationError
 from ctrqp.mechanics.shape import Shape
-from ctrqp.mechanics.shooting import solve_shape
+from ctrqp.mechanics.shooting import check_wrench, solve_shape
 
 __all__ = ["POINT_TOLERANCE", "BodyPoint", "Configuration", "body_point"]
 
@@ -43,6 +43,10 @@ class Configuration:
     :class:`~ctrqp.errors.ConfigurationError` for an invalid ``q`` or wrench and
     :class:`~ctrqp.errors.ConvergenceError` when there is no equilibrium.
 
+    ``start``: the ``y_u(0)`` the warm solve from ``guess`` starts from (see
+    :func:`~ctrqp.mechanics.shooting.solve_shape`; :meth:`integrate` passes its tangent
+    predictor).
+
     ``check_stability`` (default): an elastically unstable equilibrium raises an
     :class:`~ctrqp.errors.UnstableEquilibriumWarning` at construction. Without it (a control
     loop that records the stability itself, and the configurations derived from it) the
@@ -52,11 +56,12 @@ class Configuration:
 
     def __init__(self, robot: RobotDescription, q: ArrayLike,
                  wrench: ArrayLike | None = None, *,
-                 guess: Shape | None = None, check_stability: bool = True) -> None:
+                 guess: Shape | None = None, check_stability: bool = True,
+                 start: np.ndarray | None = None) -> None:
         self.robot = robot
         self.check_stability = check_stability
         self.shape: Shape = solve_shape(robot, q, wrench, guess=guess,
-                                        check_stability=check_stability)
+                                        check_stability=check_stability, start=start)
         self._cache: list[Kinematics] = []
 
     def __repr__(self) -> str:
@@ -100,9 +105,20 @@ class Configuration:
         self._cache = [kin, *self._cache][:CACHE_SIZE]
         return kin
 
+    def predicted(self, dq: np.ndarray, dw: np.ndarray) -> np.ndarray | None:
+        """The tangent predictor ``y_u(0) + d y_u(0)/d(q, w) [dq; dw]`` of the shooting unknowns
+        after a change ``dq``, ``dw`` (first order along the branch), from the cached
+        kinematics; ``None`` where none was computed."""
+        for kin in self._cache:
+            if kin.dyu_dx is not None:
+                return self.shape.y_u0 + kin.dyu_dx @ np.concatenate([dq, dw])
+        return None
+
     def integrate(self, qdot: ArrayLike, dt: float) -> Configuration:
         """The configuration at ``q + qdot dt`` under the same wrench, warm-started from this
-        shape (same equilibrium branch).
+        shape (same equilibrium branch): from the tangent predictor (:meth:`predicted`) where
+        the kinematics were computed here (as a control loop does), which halves the warm
+        starts that need Newton after the chord iterations (``ctrqp bench step``).
 
         Raises :class:`~ctrqp.errors.ConfigurationError` naming the joint and the limit when
         the new joints leave the joint space (checked before any solve).
@@ -115,12 +131,16 @@ class Configuration:
             raise ConfigurationError(f"the step q + qdot dt leaves the joint space: {exc}"
                                      ) from None
         return Configuration(self.robot, q_new, self.wrench, guess=self.shape,
-                             check_stability=self.check_stability)
+                             check_stability=self.check_stability,
+                             start=self.predicted(step, np.zeros(6)))
 
     def with_wrench(self, wrench: ArrayLike | None) -> Configuration:
-        """The same joints under another tip wrench, warm-started from this shape."""
-        return Configuration(self.robot, self.q, wrench, guess=self.shape,
-                             check_stability=self.check_stability)
+        """The same joints under another tip wrench, warm-started from this shape (from the
+        tangent predictor where the kinematics were computed here)."""
+        w = check_wrench(wrench)
+        return Configuration(self.robot, self.q, w, guess=self.shape,
+                             check_stability=self.check_stability,
+                             start=self.predicted(np.zeros(self.robot.dof), w - self.wrench))
 
 
 def _covers(have: np.ndarray, wanted: list[float]) -> bool:

@@ -62,6 +62,11 @@ class Kinematics:
     :attr:`Shape.stability`), ``stability_index`` (negative eigenvalues of the second
     variation) and ``stability_gradient`` (2n,, its q-gradient by propagation); otherwise
     ``None``.
+
+    ``dyu_dx`` ((n + 2) x (2n + 6)): ``d y_u(0) / d(q, w)`` of the elimination (eq.
+    IVP_boundary_constr), the tangent of the equilibrium branch (``None`` for kinematics made
+    without it); :meth:`Configuration.integrate <ctrqp.configuration.Configuration.integrate>`
+    predicts the next warm start from it.
     """
 
     shape: Shape
@@ -84,6 +89,7 @@ class Kinematics:
     stability: float | None = None
     stability_index: int | None = None
     stability_gradient: np.ndarray | None = None
+    dyu_dx: np.ndarray | None = None
 
     @property
     def q(self) -> np.ndarray:
@@ -329,7 +335,7 @@ def propagate(shape: Shape, integrate, *, hessians: Hessians = False,
     return Kinematics(shape=shape, J=J, C=C, Jp=Jp, Cp=Cp, dJ=dJ, dC=dC, dJp=dJp, dCp=dCp,
                       points=pts, point_positions=point_p, point_rotations=point_R,
                       point_J=point_J, point_Jp=point_Jp, point_dJ=point_dJ,
-                      point_dJp=point_dJp, rhs_evaluations=int(evals))
+                      point_dJp=point_dJp, rhs_evaluations=int(evals), dyu_dx=Z)
 
 
 def with_stability(kin: Kinematics) -> Kinematics:

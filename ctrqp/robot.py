@@ -35,7 +35,8 @@ class Robot(RobotDescription):
 
     def solve(self, q: ArrayLike, wrench: ArrayLike | None = None, *,
               guess: Guess = None, check_stability: bool = True,
-              fallbacks: bool = True, prefer_stable: bool = True) -> Shape:
+              fallbacks: bool = True, prefer_stable: bool = True,
+              start: np.ndarray | None = None) -> Shape:
         """Solve the Cosserat-rod BVP (eqs. ode_kinematics .. boundary_definition) by shooting.
 
         ``wrench = [F, L]`` is the tip wrench in the world frame (N, N m). ``guess`` is a
@@ -45,10 +46,11 @@ class Robot(RobotDescription):
         :class:`~ctrqp.errors.UnstableEquilibriumWarning`; ``fallbacks=False`` skips the
         snap-through, cold and multi-start fallbacks (see :mod:`ctrqp.mechanics.shooting`).
         A cold solve that finds an unstable equilibrium looks for a stable one unless
-        ``prefer_stable=False``.
+        ``prefer_stable=False``. ``start`` (with a :class:`Shape` guess) is the ``y_u(0)`` the
+        warm iterations start from (a predictor along the branch).
         """
         return solve_shape(self, q, wrench, guess=guess, check_stability=check_stability,
-                           fallbacks=fallbacks, prefer_stable=prefer_stable)
+                           fallbacks=fallbacks, prefer_stable=prefer_stable, start=start)
 
     def kinematics(self, q: ArrayLike, wrench: ArrayLike | None = None,
                    *, hessians: Hessians = False, points: Sequence[float] | None = None,

@@ -56,8 +56,37 @@ def test_integrate_follows_the_branch(robot, cfg):
     nxt = cfg.integrate(qdot, 0.5)
     np.testing.assert_array_equal(nxt.q, cfg.q + 0.5 * qdot)
     np.testing.assert_array_equal(nxt.wrench, cfg.wrench)
-    warm = robot.solve(cfg.q + 0.5 * qdot, cfg.wrench, guess=cfg.shape)
+    start = cfg.predicted(0.5 * qdot, np.zeros(6))
+    warm = robot.solve(cfg.q + 0.5 * qdot, cfg.wrench, guess=cfg.shape, start=start)
     np.testing.assert_array_equal(nxt.shape.y_u0, warm.y_u0)
+    plain = robot.solve(cfg.q + 0.5 * qdot, cfg.wrench, guess=cfg.shape)  # the same branch
+    np.testing.assert_allclose(nxt.tip, plain.tip_position, rtol=0, atol=1e-9)
+
+
+def test_tangent_predictor_is_first_order_along_the_branch(robot, cfg):
+    fresh = Configuration(robot, cfg.q, cfg.wrench)
+    dq = np.array([0.02, 0.001, -0.03, 0.0005, 0.01, -0.001])
+    assert fresh.predicted(dq, np.zeros(6)) is None  # no kinematics yet: plain warm start
+    kin = fresh.kinematics()
+    assert kin.dyu_dx.shape == (robot.n + 2, robot.dof + 6)
+    errors = []
+    for t in (1.0, 0.5):
+        exact = robot.solve(cfg.q + t * dq, cfg.wrench, guess=fresh.shape).y_u0
+        errors.append((np.max(np.abs(fresh.predicted(t * dq, np.zeros(6)) - exact)),
+                       np.max(np.abs(fresh.shape.y_u0 - exact))))
+    (e1, d1), (e2, d2) = errors
+    assert e1 < 0.25 * d1 and e2 < 0.1 * d2  # far nearer than the previous solution
+    assert 2.5 < e1 / e2 < 6.0  # second-order error: halving the step quarters it
+    w2 = cfg.wrench + np.array([0.0, 0.01, 0.0, 0.0, 0.0, 0.0])
+    exact = robot.solve(cfg.q, w2, guess=fresh.shape).y_u0
+    assert (np.max(np.abs(fresh.predicted(np.zeros(robot.dof), w2 - cfg.wrench) - exact))
+            < 0.2 * np.max(np.abs(fresh.shape.y_u0 - exact)))
+    np.testing.assert_allclose(fresh.with_wrench(w2).tip, robot.solve(cfg.q, w2).tip_position,
+                               rtol=0, atol=1e-9)
+    with pytest.raises(ConfigurationError, match="start needs a Shape"):
+        robot.solve(cfg.q, cfg.wrench, start=fresh.shape.y_u0)
+    with pytest.raises(ConfigurationError, match="start must be"):
+        robot.solve(cfg.q, cfg.wrench, guess=fresh.shape, start=np.zeros(3))
 
 
 def test_integrate_names_the_limit_before_solving(robot, cfg):

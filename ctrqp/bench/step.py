@@ -30,7 +30,7 @@ import numpy as np
 from ctrqp.bench import sets
 from ctrqp.bench.common import codes, robot_of, warm_up
 
-__all__ = ["bench_step", "loop_kinematics", "step_table"]
+__all__ = ["bench_step", "loop_kinematics", "previous_step", "step_table"]
 
 
 def _stats(values) -> dict:
@@ -43,23 +43,43 @@ def _stats(values) -> dict:
 
 
 def loop_kinematics(pkg):
-    """The kinematics of one step of package ``pkg``'s control loop: a configuration
-    warm-started from ``guess`` without the test at construction, the stack's kinematics,
-    then the shape's Jacobi test (recorded per step; read from the first-order pass). A
-    release without ``Configuration(..., check_stability)`` gets its ``tasks.prepare``
-    (which tests at construction, where it tests at all)."""
+    """The kinematics of one step of package ``pkg``'s control loop: from the previous
+    step's configuration (``guess``, see :func:`previous_step`) integrated to ``q`` -- a
+    warm start without the test at construction, from the tangent predictor where the
+    release has one -- the stack's kinematics, then the shape's Jacobi test (recorded per
+    step; read from the first-order pass). ``guess`` may also be a shape (a configuration
+    warm-started from it). A release without ``Configuration(..., check_stability)`` gets
+    its ``tasks.prepare`` (which tests at construction, where it tests at all)."""
     tasks = importlib.import_module(f"{pkg.__name__}.tasks")
     config = getattr(pkg, "Configuration", None)
     if config is None or "check_stability" not in inspect.signature(config).parameters:
         return tasks.prepare
 
     def prepare(robot, q, stack, wrench=None, guess=None):
-        cfg = config(robot, q, wrench, guess=guess, check_stability=False)
+        if isinstance(guess, config):
+            cfg = guess.integrate(q - guess.q, 1.0)
+        else:
+            cfg = config(robot, q, wrench, guess=guess, check_stability=False)
         kin = tasks.stack_kinematics(cfg, stack)
         _ = cfg.shape.jacobi_test
         return kin
 
     return prepare
+
+
+def previous_step(code, q, wrench):
+    """The previous control step's state for :func:`loop_kinematics`: its configuration
+    with the stack's kinematics computed (as the loop left it), or for a release without
+    configurations its shape; ``(state, its tip)``."""
+    pkg = code["pkg"]
+    config = getattr(pkg, "Configuration", None)
+    if code["prepare"] is getattr(importlib.import_module(f"{pkg.__name__}.tasks"),
+                                  "prepare", None) or config is None:
+        shape = code["robot"].solve(q, wrench)
+        return shape, shape.tip_position
+    cfg = config(code["robot"], q, wrench, check_stability=False)
+    importlib.import_module(f"{pkg.__name__}.tasks").stack_kinematics(cfg, code["stack"])
+    return cfg, cfg.shape.tip_position
 
 
 def _setup(pkg, backends, suffix: str, preset: str):
@@ -124,9 +144,10 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
     :data:`ctrqp.robot.PRESETS`) for TSGP and each QP backend.
 
     The configurations are the honest set of :mod:`ctrqp.bench.sets` with exposed lengths
-    30..150 mm (the stack has hard joint limits): the previous control step's shape is solved
-    (untimed) and a step from the configuration, warm-started from that shape, is timed per
-    solver. ``legacy``: the first release's set (unloaded; the shape of a random
+    30..150 mm (the stack has hard joint limits): the previous control step's configuration
+    and its kinematics are computed (untimed, :func:`previous_step`) and the step to the
+    configuration, integrated from it as the loop does (:func:`loop_kinematics`), is timed
+    per solver. ``legacy``: the first release's set (unloaded; the shape of a random
     configuration, then a step of ``|d alpha| <= 0.01 rad``, ``|d beta| <= 0.5 mm`` from
     it). The stack is scenario 1's: tip tracking toward a point 2 mm from the previous tip,
     adaptive joint-limit weights with hard limits, and the joint-limit weighted tip VMI with
@@ -177,12 +198,12 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
         direction *= 0.002 / np.linalg.norm(direction)
         for code in setups:
             try:
-                previous = code["robot"].solve(case.previous, case.wrench)
+                previous, tip = previous_step(code, case.previous, case.wrench)
             except code["error"]:
                 for name, _ in code["solvers"]:
                     failures[name] += 1
                 continue
-            code["tip"].set_target(previous.tip_position + direction)
+            code["tip"].set_target(tip + direction)
             for name, solver in code["solvers"]:
                 try:
                     t_kin, t_solve, t_step, result = _one(code, solver, case.q, case.wrench,

@@ -56,7 +56,7 @@ import warnings
 
 import numpy as np
 
-from ctrqp.errors import ConvergenceError, UnstableEquilibriumWarning
+from ctrqp.errors import ConfigurationError, ConvergenceError, UnstableEquilibriumWarning
 from ctrqp.mechanics.folds import (
     MAX_SNAPS,
     MULTISTART,
@@ -89,10 +89,10 @@ from ctrqp.mechanics.stages import (
 __all__ = ["TOLERANCE", "check_wrench", "find_equilibria", "solve_shape"]
 
 def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
-           prefer_stable: bool = True) -> Shape:
+           prefer_stable: bool = True, start: np.ndarray | None = None) -> Shape:
     """Stages 0-7 (see the module notes; without ``fallbacks`` only 0-4: the solver as it was
     before stages 5-7) for validated inputs."""
-    yu = initial_guess(robot, guess)
+    yu = initial_guess(robot, guess) if start is None else start
     start = yu if guess is not None else cold_start(robot, q)  # an unloaded Newton's start
     loaded = bool(np.any(w != 0.0))
     res = stall = None
@@ -158,7 +158,8 @@ def _failure(q, w, search) -> ConvergenceError:
 
 
 def solve_shape(robot, q, wrench=None, *, guess=None, check_stability: bool = True,
-                fallbacks: bool = True, prefer_stable: bool = True) -> Shape:
+                fallbacks: bool = True, prefer_stable: bool = True,
+                start: np.ndarray | None = None) -> Shape:
     """Solve the BVP for joints ``q`` and tip wrench ``[F, L]``; see the module docstring.
 
     A compressive tip force far beyond the Euler load of the extended robot raises a
@@ -168,15 +169,25 @@ def solve_shape(robot, q, wrench=None, *, guess=None, check_stability: bool = Tr
     iteration and is cached on the shape). ``fallbacks=False`` stops after stage 4 (the
     solver without the snap-through, cold and multi-start fallbacks, for comparisons).
     ``prefer_stable=False`` returns the first equilibrium a cold solve finds, stable or not
-    (no stage 8).
+    (no stage 8). ``start`` (with a :class:`Shape` guess): the ``y_u(0)`` that stages 0-4
+    start from in place of ``guess.y_u0`` (a predictor along the branch, as
+    :meth:`Configuration.integrate <ctrqp.configuration.Configuration.integrate>` makes),
+    with the guess's boundary Jacobian.
     """
     q = robot.check_q(q)
     w = check_wrench(wrench)
+    if start is not None:
+        if not isinstance(guess, Shape):
+            raise ConfigurationError("start needs a Shape guess (the branch it predicts)")
+        start = np.asarray(start, dtype=np.float64)
+        if start.shape != guess.y_u0.shape or not np.all(np.isfinite(start)):
+            raise ConfigurationError(f"start must be {guess.y_u0.size} finite numbers, got "
+                                     f"{start!r}")
     if (isinstance(guess, Shape) and guess.robot == robot and np.array_equal(guess.q, q)
             and np.array_equal(guess.wrench, w)):
         return guess  # the same problem: its solution
     shape = _solve(robot, q, w, guess, Search(), fallbacks=fallbacks,
-                   prefer_stable=prefer_stable)
+                   prefer_stable=prefer_stable, start=start)
     warn_compressive_load(shape)
     if check_stability and not shape.stable:
         test = shape.jacobi_test

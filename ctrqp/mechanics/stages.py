@@ -9,10 +9,11 @@ the Jacobi fields at the grid nodes of the last integration where it had first-o
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 
 import numpy as np
 import scipy.optimize
+from numpy.typing import ArrayLike
 
 from ctrqp.errors import ConfigurationError
 from ctrqp.mechanics import core, torsion
@@ -35,7 +36,7 @@ STEP_ITER = 10
 increment that needs more is halved instead."""
 
 
-def check_wrench(wrench: Sequence[float] | np.ndarray | None) -> np.ndarray:
+def check_wrench(wrench: ArrayLike | None) -> np.ndarray:
     """The tip wrench ``[F, L]`` as a float array (zeros for ``None``)."""
     if wrench is None:
         return np.zeros(6)
