@@ -583,6 +583,9 @@ def test_bench_step_smoke():
             assert rec[key]["n"] == 2 and rec[key]["median_ms"] > 0.0
             assert rec[key]["p10_ms"] <= rec[key]["median_ms"] <= rec[key]["p90_ms"]
         assert rec["failures"] == 0
+    assert sum(report["warm_methods"]["ctrqp"].values()) == 2
+    assert set(report["warm_methods"]["ctrqp"]) <= {"chord", "newton", "continuation",
+                                                    "restarts", "scipy-root"}
 
 
 def test_bench_step_times_the_kinematics_as_the_loop_does_them():
@@ -604,3 +607,14 @@ def test_bench_step_times_the_kinematics_as_the_loop_does_them():
     np.testing.assert_allclose(kin.dJ, ref.dJ, rtol=0, atol=1e-12)
     test = kin.shape.jacobi_test  # cached by the loop's step
     assert kin.shape._jacobi and test.index == elastic_stability(ref.shape).index
+    # from the previous step's configuration: integrated from its tangent predictor
+    from ctrqp.bench.step import previous_step
+
+    code = {"pkg": ctrqp, "robot": robot, "stack": stack, "prepare": loop_kinematics(ctrqp)}
+    previous, tip = previous_step(code, q0, w)
+    assert isinstance(previous, ctrqp.Configuration) and previous.predicted(
+        q - q0, np.zeros(6)) is not None
+    np.testing.assert_array_equal(tip, guess.tip_position)
+    kin2 = loop_kinematics(ctrqp)(robot, q, stack, wrench=w, guess=previous)
+    np.testing.assert_allclose(kin2.J, ref.J, rtol=0, atol=1e-9 * np.abs(ref.J).max())
+    assert kin2.dC is None and kin2.dJ is not None  # the stack needs dJ alone

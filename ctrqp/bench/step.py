@@ -101,13 +101,14 @@ def _setup(pkg, backends, suffix: str, preset: str):
 
 
 def _one(code, solver, q, w, guess, dt):
-    """One timed control step: ``(kinematics, solve, step)`` seconds and the result."""
+    """One timed control step: ``(kinematics, solve, step)`` seconds, the result and the
+    method of the warm solve."""
     t0 = time.perf_counter()
     kin = code["prepare"](code["robot"], q, code["stack"], wrench=w, guess=guess)
     t1 = time.perf_counter()
     result = solver.solve(kin, code["stack"], dt)
     t2 = time.perf_counter()
-    return t1 - t0, t2 - t1, t2 - t0, result
+    return t1 - t0, t2 - t1, t2 - t0, result, kin.shape.method
 
 
 def _legacy_cases(robot, samples: int, rng):
@@ -159,7 +160,8 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
     ``progress`` is an optional callable ``progress(done, total)``. Returns a JSON-ready
     dict: ``{"samples", "seed", "dt", "set", "overlap", "loaded", "machine", "stack",
     "solvers": {name: {"step", "kinematics", "solve", "backend": {"median_ms", "p10_ms",
-    "p90_ms", "n"}, "failures"}}, "skipped"}``.
+    "p90_ms", "n"}, "failures"}}, "skipped", "warm_methods": {code: {method: count}}}`` (how
+    each code's warm solves finished: chord iterations, Newton, ...).
     """
     import qpsolvers
 
@@ -174,6 +176,7 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
         name: {"step": [], "kinematics": [], "solve": [], "backend": []}
              for code in setups for name, _ in code["solvers"]}
     failures = dict.fromkeys(times, 0)
+    methods: dict[str, dict[str, int]] = {}  # the warm solves' methods, per code
 
     # warm-up: numba dispatch (chord and Newton paths), backend imports
     warm_up(baseline)
@@ -206,11 +209,14 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
             code["tip"].set_target(tip + direction)
             for name, solver in code["solvers"]:
                 try:
-                    t_kin, t_solve, t_step, result = _one(code, solver, case.q, case.wrench,
-                                                          previous, dt)
+                    t_kin, t_solve, t_step, result, method = _one(
+                        code, solver, case.q, case.wrench, previous, dt)
                 except code["error"]:
                     failures[name] += 1
                     continue
+                if name == code["solvers"][0][0]:  # one count per code and configuration
+                    counts = methods.setdefault(code["pkg"].__name__, {})
+                    counts[method] = counts.get(method, 0) + 1
                 rec = times[name]
                 rec["kinematics"].append(t_kin)
                 rec["solve"].append(t_solve)
@@ -235,6 +241,7 @@ def bench_step(samples: int = 100, seed: int = 0, *, backends=None, dt: float = 
         "solvers": {name: {**{k: _stats(v) for k, v in rec.items()},
                            "failures": failures[name]} for name, rec in times.items()},
         "skipped": skipped,
+        "warm_methods": methods,
     }
 
 
@@ -253,4 +260,7 @@ def step_table(data: dict) -> str:
         lines.append(f"{name:<24}{med('step'):>10}{_fmt(rec['step']['p10_ms']):>8}"
                      f"{_fmt(rec['step']['p90_ms']):>8}{med('kinematics'):>11}"
                      f"{med('solve'):>10}{med('backend'):>12}{rec['failures']:>6}")
+    for code, counts in data.get("warm_methods", {}).items():
+        lines.append(f"warm solves ({code}): " + ", ".join(
+            f"{method} {count}" for method, count in sorted(counts.items())))
     return "\n".join(lines)
