@@ -274,12 +274,17 @@ def kinematics_at(shape: Shape, *, hessians: Hessians = False,
                   points: Sequence[float] | None = None) -> Kinematics:
     """Derivative propagation at an already solved ``shape``. Where the shape's Jacobi test
     is not computed yet, the first-order pass keeps its Jacobi fields for it
-    (:meth:`Shape.with_fields`)."""
+    (:meth:`Shape.with_fields`); where the solve kept its own first pass
+    (:meth:`Shape.with_first_pass`, a batch's cold rows) and no body points are asked for, it
+    is reused."""
     robot = shape.robot
     tp, max_step = robot.tube_table, robot.max_step
     fields = 1 + robot.dof + 6  # the first column along y_u(0) in pass 1
 
     def integrate(S1, R, pts):
+        kept = shape.first_pass
+        if kept is not None and R == 0 and pts.size == 0:  # the solve's own first pass
+            return kept[0], kept[1], np.zeros((0, *kept[0].shape)), kept[2]
         record = R == 0 and shape.untested
         Y, b, Yp, path, evals, nodes = core.evaluate_nodes(
             tp, shape.q, shape.wrench, shape.y_u0, S1, R, pts, max_step, record)

@@ -27,10 +27,21 @@ def _cold(robot, q):
         return solve_shape(robot, q, check_stability=False)
 
 
-def test_swept_rows_are_the_cold_solves_bit_for_bit(robot, qs):
+@pytest.mark.parametrize("first", [False, True], ids=["solve", "with-first-pass"])
+def test_swept_rows_are_the_cold_solves_bit_for_bit(robot, qs, first):
+    from ctrqp.derivatives import kinematics_at
+
     todo = np.ones(len(qs), dtype=bool)
     todo[3] = False
-    shapes = cold_shapes(robot, qs, todo)
+    shapes = cold_shapes(robot, qs, todo, first=first)
+    kept = [s for s in shapes if s is not None and s.first_pass is not None]
+    assert (len(kept) > 0.8 * len(qs)) if first else not kept
+    for shape in kept[:10]:  # the kept first pass gives the kinematics' own bits
+        ref = kinematics_at(_cold(robot, shape.q), hessians=True)
+        kin = kinematics_at(shape, hessians=True)
+        for name in ("J", "C", "dJ", "dC", "dyu_dx"):
+            assert np.array_equal(getattr(kin, name), getattr(ref, name)), name
+        assert kin.rhs_evaluations == ref.rhs_evaluations
     assert shapes[3] is None
     left = 0
     for i, (q, shape) in enumerate(zip(qs, shapes, strict=True)):

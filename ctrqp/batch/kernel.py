@@ -144,12 +144,15 @@ def _closed_form(robot, qs, unloaded, out, names, start) -> np.ndarray:
     return done
 
 
-def _presolved(robot, qs, todo, chain, start) -> list[Shape | None]:
+def _presolved(robot, qs, todo, chain, start, order) -> list[Shape | None]:
     """The unloaded rows ``todo`` whose cold solve starts with an unloaded Newton (with
-    ``start="warm"`` the first of a chain) solved in one call (:func:`cold_shapes`)."""
+    ``start="warm"`` the first of a chain) solved in one call (:func:`cold_shapes`, keeping
+    the first pass of the kinematics of ``order``)."""
     if start == "warm":
         todo = todo & chain
-    return cold_shapes(robot, qs, todo) if np.any(todo) else [None] * len(qs)
+    if not np.any(todo):
+        return [None] * len(qs)
+    return cold_shapes(robot, qs, todo, first=order >= FIRST)
 
 
 def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequence[str], *,
@@ -176,7 +179,7 @@ def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequ
     checks = np.array([_check(robot, qs[i], wrenches[i]) for i in range(m)], dtype=np.int8)
     unloaded = (checks == st.OK) & ~np.any(wrenches != 0.0, axis=1)
     closed = _closed_form(robot, qs, unloaded, out, names, start)
-    presolved = _presolved(robot, qs, unloaded & ~closed, chain, start)
+    presolved = _presolved(robot, qs, unloaded & ~closed, chain, start, order)
     stops = chain | (checks != st.OK)
     tried = np.full(m, start != "warm")
     prev: Shape | None = None

@@ -582,6 +582,14 @@ def boundary_residual(tp, q, w, yu, S1, points, max_step, record):
     path, RHS evaluations and (with ``record``) the jets at the grid nodes
     (:func:`evaluate_nodes`)."""
     _, b, _, path, evals, nodes = evaluate_nodes(tp, q, w, yu, S1, 0, points, max_step, record)
+    r, Bu, norm, sq = residual_norms(b)
+    return r, Bu, norm, sq, path, evals, nodes
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def residual_norms(b):
+    """``(r, B, max-norm, squared 2-norm)`` of the boundary jets ``b``: ``r`` the values,
+    ``B`` the first-order columns; both norms ``inf`` where an entry is NaN or inf."""
     r = b[:, 0].copy()
     Bu = b[:, 1:].copy()
     norm = 0.0
@@ -589,14 +597,14 @@ def boundary_residual(tp, q, w, yu, S1, points, max_step, record):
     for k in range(r.shape[0]):
         a = abs(r[k])
         if not a <= 1e300:  # NaN or inf
-            return r, Bu, np.inf, np.inf, path, evals, nodes
+            return r, Bu, np.inf, np.inf
         norm = max(norm, a)
         sq += a * a
     for i in range(Bu.shape[0]):
         for j in range(Bu.shape[1]):
             if not abs(Bu[i, j]) <= 1e300:
-                return r, Bu, np.inf, np.inf, path, evals, nodes
-    return r, Bu, norm, sq, path, evals, nodes
+                return r, Bu, np.inf, np.inf
+    return r, Bu, norm, sq
 
 
 @njit(cache=True, fastmath=FASTMATH)

@@ -66,6 +66,7 @@ class Shape:
     _bc: list = field(default_factory=list, repr=False, compare=False)
     _jacobi: list = field(default_factory=list, repr=False, compare=False)
     _fields: list = field(default_factory=list, repr=False, compare=False)
+    _first: list = field(default_factory=list, repr=False, compare=False)
 
     @property
     def bc_jacobian(self) -> np.ndarray:
@@ -113,6 +114,19 @@ class Shape:
         if not self._jacobi:
             self._fields[:] = [s, nodes, column, Bu]
         return self
+
+    def with_first_pass(self, Y: np.ndarray, b: np.ndarray, evals: int) -> Shape:
+        """This shape with the jets of an integration at its solution seeded along every input
+        ``x = [q, w, y_u(0)]`` (the first pass of :func:`ctrqp.derivatives.kinematics_at`
+        without body points: tip state ``Y``, boundary ``b``, ``evals`` evaluations), which the
+        kinematics then reuse; returns ``self``."""
+        self._first[:] = [Y, b, evals]
+        return self
+
+    @property
+    def first_pass(self) -> tuple[np.ndarray, np.ndarray, int] | None:
+        """The jets kept by :meth:`with_first_pass`, else ``None``."""
+        return (self._first[0], self._first[1], self._first[2]) if self._first else None
 
     def with_test(self, test: Stability) -> Shape:
         """This shape with its Jacobi test ``test`` (computed elsewhere, as

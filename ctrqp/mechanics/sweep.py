@@ -9,7 +9,10 @@ arguments, so the same bits), where its first stages find a stable equilibrium:
   each row the guess of the next;
 
 then the Jacobi test of the equilibrium (:func:`~ctrqp.mechanics.conjugate.jacobi_count`, from
-the fields of Newton's last integration where Newton finished).
+the fields of Newton's last integration where Newton finished). Cold rows whose kinematics
+follow seed their first integration along every input: where Newton accepts the start as it
+is (the usual case, see :mod:`ctrqp.mechanics.torsion`), that integration is also the
+kinematics' first pass.
 Rows these stages do not finish with a stable equilibrium (no convergence, a singular
 matrix, an unstable equilibrium) are left to :func:`~ctrqp.mechanics.shooting.solve_shape`.
 """
@@ -47,14 +50,15 @@ def _store(tp, qs, todo, max_step):
 
 
 @njit(cache=True)
-def _keep(store, i, q, w, res, max_step, max_phase_step, tp, method):
+def _keep(store, i, q, w, res, max_step, max_phase_step, tp, method, column):
     """Test the converged packed result ``res`` of row ``i`` (with the Jacobi fields at its
-    grid nodes where ``nodes`` has rows), store it; whether stable."""
+    grid nodes, columns from ``column``, where ``nodes`` has rows), store it; whether
+    stable."""
     yu, residual, iterations, Bu, path, evals, nodes = res
     if nodes.shape[0] > 0:
         conjugate, negative, det, _, _, _, _ = jacobi_count_at(
-            tp, q, w, yu, max_step, max_phase_step, np.ascontiguousarray(path[:, 0]), nodes, 1,
-            Bu)
+            tp, q, w, yu, max_step, max_phase_step, np.ascontiguousarray(path[:, 0]), nodes,
+            column, Bu)
     else:
         conjugate, negative, det, _, _, _, _ = jacobi_count(tp, q, w, yu, max_step, 0,
                                                             max_phase_step)
@@ -66,28 +70,56 @@ def _keep(store, i, q, w, res, max_step, max_phase_step, tp, method):
 
 
 @njit(cache=True)
-def cold_rows(tp, qs, todo, max_step, tol, max_iter, max_phase_step):
+def _first_pass_at(tp, q, w, yu, max_step, tol):
+    """One integration at ``yu`` seeded along every input ``[q, w, y_u(0)]`` (the kinematics'
+    first pass): ``(converged there, packed result as Newton's without an iteration, Jacobi
+    field column, tip jets, boundary jets)``."""
+    m = q.shape[0] + 6
+    S1 = np.eye(m + yu.shape[0])
+    Y, b, _, path, evals, nodes = core.evaluate_nodes(tp, q, w, yu, S1, 0, np.zeros(0),
+                                                      max_step, True)
+    _, B, norm, _ = core.residual_norms(b)
+    Bu = np.ascontiguousarray(B[:, m:])
+    return norm <= tol, (yu, norm, 0, Bu, path, evals, nodes), 1 + m, Y, b
+
+
+@njit(cache=True)
+def cold_rows(tp, qs, todo, max_step, tol, max_iter, max_phase_step, first):
     """Newton from :func:`~ctrqp.mechanics.torsion.start` (``max_iter`` iterations, 20
-    halvings, unloaded) and the Jacobi test of the rows ``todo`` of ``qs``: ``(done,
-    store)``, ``done`` the rows converged on a stable equilibrium (the store: see
-    :func:`_store`)."""
-    m = qs.shape[0]
+    halvings, unloaded) and the Jacobi test of the rows ``todo`` of ``qs``: ``(done, store,
+    tip jets, boundary jets, kept)``, ``done`` the rows converged on a stable equilibrium (the
+    store: see :func:`_store`). With ``first``, the first integration is seeded along every
+    input; where Newton accepts its start without an iteration, its jets are the kinematics'
+    first pass (``kept``)."""
+    m, n = qs.shape[0], tp.shape[0]
     store = _store(tp, qs, todo, max_step)
     w = np.zeros(6)
     done = np.zeros(m, np.bool_)
+    nx = qs.shape[1] + 6 + n + 2
+    rows = m if first else 0
+    tips = np.zeros((rows, state_size(n), 1 + nx))
+    bounds = np.zeros((rows, n + 2, 1 + nx))
+    kept = np.zeros(m, np.bool_)
     for i in range(m):
         if not todo[i]:
             continue
+        start = torsion.start(tp, qs[i], max_step, tol, max_iter, 20)
+        if first:
+            ok, res, column, Y, b = _first_pass_at(tp, qs[i], w, start, max_step, tol)
+            if ok:
+                done[i] = _keep(store, i, qs[i], w, res, max_step, max_phase_step, tp, 1,
+                                column)
+                tips[i], bounds[i], kept[i] = Y, b, True
+                continue
         try:
-            start = torsion.start(tp, qs[i], max_step, tol, max_iter, 20)
             yu, r, it, Bu, path, ev, ok, nodes = core.newton(tp, qs[i], w, start, max_step, tol,
                                                              max_iter, 20)
         except Exception:  # a singular B_u in numba's LAPACK call
             continue
         if ok:
             done[i] = _keep(store, i, qs[i], w, (yu, r, it, Bu, path, ev, nodes), max_step,
-                            max_phase_step, tp, 1)
-    return done, store
+                            max_phase_step, tp, 1, 1)
+    return done, store, tips, bounds, kept
 
 
 @njit(cache=True)
@@ -127,7 +159,7 @@ def warm_rows(tp, qs, ws, stops, yu, B, max_step, tol, chord_iter, max_iter, max
         method, yu, r, it, B, path, ev, nodes = _warm(tp, qs[i], ws[i], yu, B, max_step, tol,
                                                       chord_iter, max_iter)
         if method < 0 or not _keep(store, i, qs[i], ws[i], (yu, r, it, B, path, ev, nodes),
-                                   max_step, max_phase_step, tp, method):
+                                   max_step, max_phase_step, tp, method, 1):
             return i, store
     return m, store
 
@@ -147,14 +179,23 @@ def _shapes(robot, qs, ws, done, store) -> list[Shape | None]:
     return out
 
 
-def cold_shapes(robot, qs: np.ndarray, todo: np.ndarray) -> list[Shape | None]:
+def cold_shapes(robot, qs: np.ndarray, todo: np.ndarray,
+                first: bool = False) -> list[Shape | None]:
     """For each row of ``qs`` (valid joint vectors where ``todo``), the :class:`Shape` of
     the cold unloaded solve when its first stage finds a stable equilibrium (equal to
-    ``solve_shape(robot, q)``), else ``None``."""
+    ``solve_shape(robot, q)``), else ``None``. With ``first`` (the rows' kinematics follow),
+    a shape whose start Newton accepted keeps that integration as the kinematics' first pass
+    (:meth:`Shape.with_first_pass`)."""
     qs = np.ascontiguousarray(qs, dtype=np.float64)
-    done, store = cold_rows(robot.tube_table, qs, np.asarray(todo, bool), robot.max_step,
-                            TOLERANCE, MAX_ITER, MAX_PHASE_STEP)
-    return _shapes(robot, qs, np.zeros((len(qs), 6)), done, store)
+    done, store, tips, bounds, kept = cold_rows(robot.tube_table, qs, np.asarray(todo, bool),
+                                                robot.max_step, TOLERANCE, MAX_ITER,
+                                                MAX_PHASE_STEP, first)
+    shapes = _shapes(robot, qs, np.zeros((len(qs), 6)), done, store)
+    evals = store[6]
+    for i, shape in enumerate(shapes):
+        if shape is not None and kept[i]:
+            shape.with_first_pass(tips[i], bounds[i], int(evals[i]))
+    return shapes
 
 
 def warm_shapes(robot, qs: np.ndarray, ws: np.ndarray, stops: np.ndarray,
