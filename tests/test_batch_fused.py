@@ -159,3 +159,27 @@ def test_bench_map_rows_case_times_each_quantity_set():
     assert "rows     jvmi, 24 rows, one process: ms per row ctrqp" in table(data)
     with pytest.raises(ValueError, match="unknown cases"):
         bench_map(parts=("rowz",))
+
+
+def test_row_checks_agree_with_check_q(robot):
+    """The vectorised row checks give every row the code ``check_q`` gives it, inside,
+    outside, on the boundary and with NaN."""
+    from ctrqp.batch.inputs import raw_q
+    from ctrqp.batch.kernel import _check, _checks
+
+    rng = np.random.default_rng(3)
+    inside = np.array([robot.random_q(rng) for _ in range(200)])
+    lo, hi = robot.gamma_bounds
+    near = []
+    for q in inside[:100]:  # exposed lengths pushed onto and just past their bounds
+        gamma = robot.exposed_lengths(q)
+        i = rng.integers(robot.n)
+        gamma[i] = (lo if rng.random() < 0.5 else hi)[i] + rng.choice([-1e-9, 0.0, 1e-13])
+        near.append(raw_q(robot, q[0::2], gamma))
+    rows = np.vstack([inside, near, inside[:20] + rng.normal(0, 0.02, (20, robot.dof))])
+    rows[5, 2] = np.nan
+    ws = np.zeros((len(rows), 6))
+    ws[7, 1] = np.inf
+    codes = _checks(robot, rows, ws)
+    assert np.array_equal(codes, [_check(robot, rows[i], ws[i]) for i in range(len(rows))])
+    assert {st.OK, st.OUTSIDE, st.INVALID} <= set(codes.tolist())

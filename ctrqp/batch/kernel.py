@@ -119,6 +119,20 @@ def _empty(names: Sequence[str], n: int, m: int) -> dict[str, np.ndarray]:
     return out
 
 
+def _checks(robot, qs, wrenches) -> np.ndarray:
+    """The :func:`_check` codes of every row: rows strictly inside the joint-space polytope
+    (:attr:`~ctrqp.description.RobotDescription.joint_space`, ``gamma_min >= 0``: then
+    ``check_q(q, strict=True)`` accepts them) at once, the others row by row."""
+    codes = np.zeros(len(qs), dtype=np.int8)
+    space = robot.joint_space
+    finite = np.isfinite(qs).all(axis=1) & np.isfinite(wrenches).all(axis=1)
+    inside = np.zeros(len(qs), dtype=bool)
+    inside[finite] = np.all(qs[finite] @ space.G.T < space.c, axis=1)
+    for i in np.flatnonzero(~inside):
+        codes[i] = _check(robot, qs[i], wrenches[i])
+    return codes
+
+
 def _check(robot, q, w) -> int:
     """``ok``, ``invalid`` (NaN / inf) or ``outside`` (not in the joint space) for one row."""
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))):
@@ -176,7 +190,7 @@ def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequ
     dirs = dict(directions or {})
     chain = np.zeros(m, dtype=bool) if chain_starts is None else np.array(chain_starts, bool)
     chain[:1] = True
-    checks = np.array([_check(robot, qs[i], wrenches[i]) for i in range(m)], dtype=np.int8)
+    checks = _checks(robot, qs, wrenches)
     unloaded = (checks == st.OK) & ~np.any(wrenches != 0.0, axis=1)
     closed = _closed_form(robot, qs, unloaded, out, names, start)
     presolved = _presolved(robot, qs, unloaded & ~closed, chain, start, order)
