@@ -11,7 +11,7 @@ import pytest
 import ctrqp
 import ctrqp.batch as cb
 from ctrqp.batch import status as st
-from ctrqp.mechanics.shooting import solve_shape
+from ctrqp.mechanics.shooting import solve_shape, stable_search
 from ctrqp.mechanics.sweep import cold_shapes
 
 
@@ -43,20 +43,25 @@ def test_swept_rows_are_the_cold_solves_bit_for_bit(robot, qs, first):
             assert np.array_equal(getattr(kin, name), getattr(ref, name)), name
         assert kin.rhs_evaluations == ref.rhs_evaluations
     assert shapes[3] is None
-    left = 0
+    left = unstable = 0
     for i, (q, shape) in enumerate(zip(qs, shapes, strict=True)):
         ref = _cold(robot, q)
-        if shape is None:  # Newton from zero failed or found an unstable equilibrium
+        if shape is None:  # Newton from the torsion start failed
             left += 1
-            assert ref.method != "newton" or not ref.stable or i == 3
+            assert ref.method != "newton" or i == 3
             continue
-        assert ref.method == shape.method == "newton" and shape.stable
+        if not shape.stable:  # the first equilibrium; stage 8 goes on from it
+            unstable += 1
+            found = stable_search(robot, q, None, shape)
+            assert np.array_equal(found.y_u0, ref.y_u0) and found.method == ref.method
+            ref = solve_shape(robot, q, check_stability=False, prefer_stable=False)
+        assert ref.method == shape.method == "newton"
         for name in ("positions", "rotations", "torsion", "moment", "y_u0", "chord_matrix"):
             assert np.array_equal(getattr(shape, name), getattr(ref, name)), name
         assert (shape.residual, shape.iterations, shape.rhs_evaluations) == (
             ref.residual, ref.iterations, ref.rhs_evaluations)
         assert shape.jacobi_test == ref.jacobi_test
-    assert 1 < left < len(qs) // 4  # the set has rows the sweep leaves
+    assert left + unstable < len(qs) // 4 and unstable > 0  # the set has unstable rows
 
 
 def test_unloaded_maps_equal_cold_solves_and_kinematics(robot, qs):

@@ -47,7 +47,7 @@ from ctrqp.batch.quantities import FIRST, QUANTITIES, SECOND, columns, order_nee
 from ctrqp.derivatives import JACOBIAN_ONLY, Hessians, kinematics_at
 from ctrqp.errors import ConfigurationError, ConvergenceError, CtrqpError, CtrqpWarning
 from ctrqp.mechanics.shape import Shape
-from ctrqp.mechanics.shooting import solve_shape
+from ctrqp.mechanics.shooting import solve_shape, stable_search
 from ctrqp.mechanics.stages import unknown_scale
 from ctrqp.mechanics.sweep import cold_shapes, warm_shapes
 from ctrqp.mechanics.torsion import untwisted_poses
@@ -216,6 +216,8 @@ def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequ
             try:
                 if shape is None:
                     shape, code = _solve(robot, qs[i], wrenches[i], prev, start)
+                elif not shape.stable:  # a cold row's unstable first equilibrium: stage 8
+                    shape = stable_search(robot, qs[i], wrenches[i], shape)
             except ConvergenceError as exc:
                 out["status"][i], out["residual"][i], prev = st.NO_EQUILIBRIUM, exc.residual, None
                 continue

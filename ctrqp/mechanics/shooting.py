@@ -86,7 +86,7 @@ from ctrqp.mechanics.stages import (
     unknown_scale,
 )
 
-__all__ = ["TOLERANCE", "check_wrench", "find_equilibria", "solve_shape"]
+__all__ = ["TOLERANCE", "check_wrench", "find_equilibria", "solve_shape", "stable_search"]
 
 def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
            prefer_stable: bool = True, start: np.ndarray | None = None) -> Shape:
@@ -141,6 +141,14 @@ def _prefer_stable(robot, q, w, shape: Shape, search) -> Shape:
             if found.stable:
                 return found
     return shape
+
+
+def stable_search(robot, q, wrench, shape: Shape) -> Shape:
+    """Stage 8 of a cold solve from its unstable first equilibrium ``shape`` (what
+    ``solve_shape(robot, q, wrench, prefer_stable=False)`` returns): the shape that
+    ``solve_shape(robot, q, wrench)`` returns, for a caller that found ``shape`` itself (a
+    batch's cold rows)."""
+    return _prefer_stable(robot, robot.check_q(q), check_wrench(wrench), shape, Search())
 
 
 def _failure(q, w, search) -> ConvergenceError:

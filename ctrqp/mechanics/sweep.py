@@ -13,8 +13,9 @@ the fields of Newton's last integration where Newton finished). Cold rows whose 
 follow seed their first integration along every input: where Newton accepts the start as it
 is (the usual case, see :mod:`ctrqp.mechanics.torsion`), that integration is also the
 kinematics' first pass.
-Rows these stages do not finish with a stable equilibrium (no convergence, a singular
-matrix, an unstable equilibrium) are left to :func:`~ctrqp.mechanics.shooting.solve_shape`.
+Cold rows these stages do not finish (no convergence, a singular matrix) are left to
+:func:`~ctrqp.mechanics.shooting.solve_shape`, and an unstable equilibrium to its stage 8
+(:func:`~ctrqp.mechanics.shooting.stable_search`); warm runs end at such rows.
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ METHODS = ("chord", "newton")
 @njit(cache=True)
 def _store(tp, qs, todo, max_step):
     """Room for the results of the rows ``todo``: ``(y_u(0), residual, iterations, B_u, paths,
-    path rows, RHS evaluations, det(B_u) (sum E I)^2, method code)``."""
+    path rows, RHS evaluations, det(B_u) (sum E I)^2, method code, Jacobi counts (conjugate
+    points, negative end))``."""
     m, n = qs.shape[0], tp.shape[0]
     longest = 1
     for i in range(m):
@@ -46,7 +48,8 @@ def _store(tp, qs, todo, max_step):
             longest = max(longest, core.path_rows(tp, qs[i], max_step))
     return (np.zeros((m, n + 2)), np.full(m, np.inf), np.zeros(m, np.int64),
             np.zeros((m, n + 2, n + 2)), np.zeros((m, longest, 1 + state_size(n))),
-            np.zeros(m, np.int64), np.zeros(m, np.int64), np.zeros(m), np.zeros(m, np.int64))
+            np.zeros(m, np.int64), np.zeros(m, np.int64), np.zeros(m), np.zeros(m, np.int64),
+            np.zeros((m, 2), np.int64))
 
 
 @njit(cache=True)
@@ -62,10 +65,11 @@ def _keep(store, i, q, w, res, max_step, max_phase_step, tp, method, column):
     else:
         conjugate, negative, det, _, _, _, _ = jacobi_count(tp, q, w, yu, max_step, 0,
                                                             max_phase_step)
-    yus, residuals, its, Bus, paths, rows, evs, dets, methods = store
+    yus, residuals, its, Bus, paths, rows, evs, dets, methods, counts = store
     yus[i], residuals[i], its[i], Bus[i] = yu, residual, iterations, Bu
     paths[i, :path.shape[0]] = path
     rows[i], evs[i], dets[i], methods[i] = path.shape[0], evals, det, method
+    counts[i, 0], counts[i, 1] = conjugate, negative
     return conjugate + negative == 0
 
 
@@ -86,11 +90,11 @@ def _first_pass_at(tp, q, w, yu, max_step, tol):
 @njit(cache=True)
 def cold_rows(tp, qs, todo, max_step, tol, max_iter, max_phase_step, first):
     """Newton from :func:`~ctrqp.mechanics.torsion.start` (``max_iter`` iterations, 20
-    halvings, unloaded) and the Jacobi test of the rows ``todo`` of ``qs``: ``(done, store,
-    tip jets, boundary jets, kept)``, ``done`` the rows converged on a stable equilibrium (the
-    store: see :func:`_store`). With ``first``, the first integration is seeded along every
-    input; where Newton accepts its start without an iteration, its jets are the kinematics'
-    first pass (``kept``)."""
+    halvings, unloaded) and the Jacobi test of the rows ``todo`` of ``qs``: ``(converged,
+    store, tip jets, boundary jets, kept)``, ``converged`` the rows stored (stable or not: the
+    counts of the store, see :func:`_store`). With ``first``, the first integration is seeded
+    along every input; where Newton accepts its start without an iteration, its jets are the
+    kinematics' first pass (``kept``)."""
     m, n = qs.shape[0], tp.shape[0]
     store = _store(tp, qs, todo, max_step)
     w = np.zeros(6)
@@ -107,9 +111,8 @@ def cold_rows(tp, qs, todo, max_step, tol, max_iter, max_phase_step, first):
         if first:
             ok, res, column, Y, b = _first_pass_at(tp, qs[i], w, start, max_step, tol)
             if ok:
-                done[i] = _keep(store, i, qs[i], w, res, max_step, max_phase_step, tp, 1,
-                                column)
-                tips[i], bounds[i], kept[i] = Y, b, True
+                _keep(store, i, qs[i], w, res, max_step, max_phase_step, tp, 1, column)
+                tips[i], bounds[i], kept[i], done[i] = Y, b, True, True
                 continue
         try:
             yu, r, it, Bu, path, ev, ok, nodes = core.newton(tp, qs[i], w, start, max_step, tol,
@@ -117,8 +120,9 @@ def cold_rows(tp, qs, todo, max_step, tol, max_iter, max_phase_step, first):
         except Exception:  # a singular B_u in numba's LAPACK call
             continue
         if ok:
-            done[i] = _keep(store, i, qs[i], w, (yu, r, it, Bu, path, ev, nodes), max_step,
-                            max_phase_step, tp, 1, 1)
+            _keep(store, i, qs[i], w, (yu, r, it, Bu, path, ev, nodes), max_step,
+                  max_phase_step, tp, 1, 1)
+            done[i] = True
     return done, store, tips, bounds, kept
 
 
@@ -166,7 +170,7 @@ def warm_rows(tp, qs, ws, stops, yu, B, max_step, tol, chord_iter, max_iter, max
 
 def _shapes(robot, qs, ws, done, store) -> list[Shape | None]:
     """The shapes of the rows ``done`` of a store, their Jacobi tests cached; else ``None``."""
-    yus, res, its, Bus, paths, rows, evals, dets, methods = store
+    yus, res, its, Bus, paths, rows, evals, dets, methods, counts = store
     out: list[Shape | None] = []
     for i in range(len(done)):
         if not done[i]:
@@ -175,17 +179,20 @@ def _shapes(robot, qs, ws, done, store) -> list[Shape | None]:
         packed = (yus[i], res[i], its[i], Bus[i], paths[i, :rows[i]], evals[i], True, None)
         shape = build(robot, np.array(qs[i], dtype=np.float64), np.array(ws[i], dtype=np.float64),
                       packed, METHODS[methods[i]])
-        out.append(shape.with_test(stability_of(0, 0, float(dets[i]))))
+        out.append(shape.with_test(stability_of(int(counts[i, 0]), int(counts[i, 1]),
+                                                float(dets[i]))))
     return out
 
 
 def cold_shapes(robot, qs: np.ndarray, todo: np.ndarray,
                 first: bool = False) -> list[Shape | None]:
-    """For each row of ``qs`` (valid joint vectors where ``todo``), the :class:`Shape` of
-    the cold unloaded solve when its first stage finds a stable equilibrium (equal to
-    ``solve_shape(robot, q)``), else ``None``. With ``first`` (the rows' kinematics follow),
-    a shape whose start Newton accepted keeps that integration as the kinematics' first pass
-    (:meth:`Shape.with_first_pass`)."""
+    """For each row of ``qs`` (valid joint vectors where ``todo``), the :class:`Shape` that
+    the first stage of a cold unloaded solve finds, else ``None``: equal to
+    ``solve_shape(robot, q)`` where it is stable, and to ``solve_shape(robot, q,
+    prefer_stable=False)`` where it is not (from which
+    :func:`~ctrqp.mechanics.shooting.stable_search` goes on). With ``first`` (the rows'
+    kinematics follow), a shape whose start Newton accepted keeps that integration as the
+    kinematics' first pass (:meth:`Shape.with_first_pass`)."""
     qs = np.ascontiguousarray(qs, dtype=np.float64)
     done, store, tips, bounds, kept = cold_rows(robot.tube_table, qs, np.asarray(todo, bool),
                                                 robot.max_step, TOLERANCE, MAX_ITER,
