@@ -108,17 +108,25 @@ class Configuration:
     def predicted(self, dq: np.ndarray, dw: np.ndarray) -> np.ndarray | None:
         """The tangent predictor ``y_u(0) + d y_u(0)/d(q, w) [dq; dw]`` of the shooting unknowns
         after a change ``dq``, ``dw`` (first order along the branch), from the cached
-        kinematics; ``None`` where none was computed."""
+        kinematics; ``None`` where none was computed.
+
+        The control loop does not start from it: on the randomised cases of ``ctrqp bench
+        scenarios`` it changed no result beyond round-off at first, but the controllers'
+        discrete decisions (active sets, re-planned steps) amplify a 1e-12 difference of the
+        warm start into another run, e.g. case 14 of the obstacle file (mild, seed 0): the
+        largest tracking error 0.096 mm without it, 7.9 mm with it; over the four tables of
+        issue 9 four cases fell above 1 mm and none below."""
         for kin in self._cache:
             if kin.dyu_dx is not None:
                 return self.shape.y_u0 + kin.dyu_dx @ np.concatenate([dq, dw])
         return None
 
-    def integrate(self, qdot: ArrayLike, dt: float) -> Configuration:
+    def integrate(self, qdot: ArrayLike, dt: float, *, predict: bool = False) -> Configuration:
         """The configuration at ``q + qdot dt`` under the same wrench, warm-started from this
-        shape (same equilibrium branch): from the tangent predictor (:meth:`predicted`) where
-        the kinematics were computed here (as a control loop does), which halves the warm
-        starts that need Newton after the chord iterations (``ctrqp bench step``).
+        shape (same equilibrium branch). With ``predict``, from the tangent predictor
+        (:meth:`predicted`) where the kinematics were computed here: a third fewer warm
+        solves need Newton after the chord iterations (``ctrqp bench step``), but the loop
+        does not use it, see ``Configuration.predicted``.
 
         Raises :class:`~ctrqp.errors.ConfigurationError` naming the joint and the limit when
         the new joints leave the joint space (checked before any solve).
@@ -132,15 +140,15 @@ class Configuration:
                                      ) from None
         return Configuration(self.robot, q_new, self.wrench, guess=self.shape,
                              check_stability=self.check_stability,
-                             start=self.predicted(step, np.zeros(6)))
+                             start=self.predicted(step, np.zeros(6)) if predict else None)
 
-    def with_wrench(self, wrench: ArrayLike | None) -> Configuration:
-        """The same joints under another tip wrench, warm-started from this shape (from the
-        tangent predictor where the kinematics were computed here)."""
+    def with_wrench(self, wrench: ArrayLike | None, *, predict: bool = False) -> Configuration:
+        """The same joints under another tip wrench, warm-started from this shape (with
+        ``predict``, from the tangent predictor where the kinematics were computed here)."""
         w = check_wrench(wrench)
+        start = self.predicted(np.zeros(self.robot.dof), w - self.wrench) if predict else None
         return Configuration(self.robot, self.q, w, guess=self.shape,
-                             check_stability=self.check_stability,
-                             start=self.predicted(np.zeros(self.robot.dof), w - self.wrench))
+                             check_stability=self.check_stability, start=start)
 
 
 def _covers(have: np.ndarray, wanted: list[float]) -> bool:

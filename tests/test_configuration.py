@@ -56,11 +56,14 @@ def test_integrate_follows_the_branch(robot, cfg):
     nxt = cfg.integrate(qdot, 0.5)
     np.testing.assert_array_equal(nxt.q, cfg.q + 0.5 * qdot)
     np.testing.assert_array_equal(nxt.wrench, cfg.wrench)
-    start = cfg.predicted(0.5 * qdot, np.zeros(6))
-    warm = robot.solve(cfg.q + 0.5 * qdot, cfg.wrench, guess=cfg.shape, start=start)
+    warm = robot.solve(cfg.q + 0.5 * qdot, cfg.wrench, guess=cfg.shape)
     np.testing.assert_array_equal(nxt.shape.y_u0, warm.y_u0)
-    plain = robot.solve(cfg.q + 0.5 * qdot, cfg.wrench, guess=cfg.shape)  # the same branch
-    np.testing.assert_allclose(nxt.tip, plain.tip_position, rtol=0, atol=1e-9)
+    cfg.kinematics()
+    predicted = cfg.integrate(qdot, 0.5, predict=True)  # from the tangent: the same branch
+    start = cfg.predicted(0.5 * qdot, np.zeros(6))
+    np.testing.assert_array_equal(predicted.shape.y_u0, robot.solve(
+        cfg.q + 0.5 * qdot, cfg.wrench, guess=cfg.shape, start=start).y_u0)
+    np.testing.assert_allclose(predicted.tip, nxt.tip, rtol=0, atol=1e-9)
 
 
 def test_tangent_predictor_is_first_order_along_the_branch(robot, cfg):
@@ -81,8 +84,8 @@ def test_tangent_predictor_is_first_order_along_the_branch(robot, cfg):
     exact = robot.solve(cfg.q, w2, guess=fresh.shape).y_u0
     assert (np.max(np.abs(fresh.predicted(np.zeros(robot.dof), w2 - cfg.wrench) - exact))
             < 0.2 * np.max(np.abs(fresh.shape.y_u0 - exact)))
-    np.testing.assert_allclose(fresh.with_wrench(w2).tip, robot.solve(cfg.q, w2).tip_position,
-                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fresh.with_wrench(w2, predict=True).tip,
+                               robot.solve(cfg.q, w2).tip_position, rtol=0, atol=1e-9)
     with pytest.raises(ConfigurationError, match="start needs a Shape"):
         robot.solve(cfg.q, cfg.wrench, start=fresh.shape.y_u0)
     with pytest.raises(ConfigurationError, match="start must be"):

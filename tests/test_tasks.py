@@ -321,6 +321,21 @@ def test_the_densified_backbone_is_the_solved_one_between_samples(kins):
         np.testing.assert_allclose(T[inner], exact.point_rotations[:, :, 2], atol=1e-4)
 
 
+def test_densified_backbone_skips_a_repeated_sample(kins):
+    """A sample repeated at one arc length (an empty segment) adds nothing and no NaN."""
+    from types import SimpleNamespace
+
+    shape = kins[0].shape
+    k = len(shape.s) // 2
+    twice = SimpleNamespace(s=np.insert(shape.s, k, shape.s[k]),
+                            positions=np.insert(shape.positions, k, shape.positions[k], axis=0),
+                            rotations=np.insert(shape.rotations, k, shape.rotations[k], axis=0))
+    with np.errstate(all="raise"):
+        got = densified(twice)
+    for a, b in zip(got, densified(shape), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_obstacle_rows_and_inequality(robot, kin):
     shape = kin.shape
     s_mid = shape.s[len(shape.s) // 2]

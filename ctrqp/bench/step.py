@@ -45,8 +45,8 @@ def _stats(values) -> dict:
 def loop_kinematics(pkg):
     """The kinematics of one step of package ``pkg``'s control loop: from the previous
     step's configuration (``guess``, see :func:`previous_step`) integrated to ``q`` -- a
-    warm start without the test at construction, from the tangent predictor where the
-    release has one -- the stack's kinematics, then the shape's Jacobi test (recorded per
+    warm start without the test at construction -- the stack's kinematics, then the
+    shape's Jacobi test (recorded per
     step; read from the first-order pass). ``guess`` may also be a shape (a configuration
     warm-started from it). A release without ``Configuration(..., check_stability)`` gets
     its ``tasks.prepare`` (which tests at construction, where it tests at all)."""

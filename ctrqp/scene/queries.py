@@ -115,6 +115,8 @@ def densified(shape, factor: int = DENSIFY) -> tuple[np.ndarray, np.ndarray, np.
     s = np.asarray(shape.s, dtype=np.float64)
     P = np.asarray(shape.positions, dtype=np.float64)
     T = np.asarray(shape.rotations, dtype=np.float64)[:, :, 2]
+    distinct = np.r_[True, np.diff(s) > 0.0]  # a sample repeated at one arc length (an empty
+    s, P, T = s[distinct], P[distinct], T[distinct]  # segment) would divide by h = 0
     if len(s) < 2 or factor <= 1:
         return s, P, T
     h = np.diff(s)[:, None, None]
