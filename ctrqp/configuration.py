@@ -44,8 +44,8 @@ class Configuration:
     :class:`~ctrqp.errors.ConvergenceError` when there is no equilibrium.
 
     ``start``: the ``y_u(0)`` the warm solve from ``guess`` starts from (see
-    :func:`~ctrqp.mechanics.shooting.solve_shape`; :meth:`integrate` passes its tangent
-    predictor).
+    :func:`~ctrqp.mechanics.shooting.solve_shape`; ``integrate(..., predict=True)`` passes
+    the tangent predictor of :meth:`predicted`).
 
     ``check_stability`` (default): an elastically unstable equilibrium raises an
     :class:`~ctrqp.errors.UnstableEquilibriumWarning` at construction. Without it (a control
@@ -114,8 +114,8 @@ class Configuration:
         scenarios`` it changed no result beyond round-off at first, but the controllers'
         discrete decisions (active sets, re-planned steps) amplify a 1e-12 difference of the
         warm start into another run, e.g. case 14 of the obstacle file (mild, seed 0): the
-        largest tracking error 0.096 mm without it, 7.9 mm with it; over the four tables of
-        issue 9 four cases fell above 1 mm and none below."""
+        largest tracking error 0.096 mm without it, 7.9 mm with it; over the four tables
+        (mild and broad, seeds 0 and 1) four cases fell above 1 mm and none below."""
         for kin in self._cache:
             if kin.dyu_dx is not None:
                 return self.shape.y_u0 + kin.dyu_dx @ np.concatenate([dq, dw])
@@ -145,9 +145,9 @@ class Configuration:
     def with_wrench(self, wrench: ArrayLike | None, *, predict: bool = False) -> Configuration:
         """The same joints under another tip wrench, warm-started from this shape (with
         ``predict``, from the tangent predictor where the kinematics were computed here)."""
-        w = check_wrench(wrench)
-        start = self.predicted(np.zeros(self.robot.dof), w - self.wrench) if predict else None
-        return Configuration(self.robot, self.q, w, guess=self.shape,
+        start = (self.predicted(np.zeros(self.robot.dof), check_wrench(wrench) - self.wrench)
+                 if predict else None)
+        return Configuration(self.robot, self.q, wrench, guess=self.shape,
                              check_stability=self.check_stability, start=start)
 
 

@@ -65,8 +65,8 @@ class Kinematics:
 
     ``dyu_dx`` ((n + 2) x (2n + 6)): ``d y_u(0) / d(q, w)`` of the elimination (eq.
     IVP_boundary_constr), the tangent of the equilibrium branch (``None`` for kinematics made
-    without it); :meth:`Configuration.integrate <ctrqp.configuration.Configuration.integrate>`
-    predicts the next warm start from it.
+    without it); :meth:`Configuration.predicted <ctrqp.configuration.Configuration.predicted>`
+    predicts a warm start from it.
     """
 
     shape: Shape
@@ -302,6 +302,9 @@ def propagate(shape: Shape, integrate, *, hessians: Hessians = False,
     (Y_tip, b, Y_points, rhs_evaluations)`` (seeds and second-order rows as in
     :func:`ctrqp.mechanics.core.evaluate`, ascending points): :func:`kinematics_at` uses the
     fixed-step core, a reference may use SciPy's adaptive integrators."""
+    if hessians not in (False, True, JACOBIAN_ONLY):
+        raise ConfigurationError(f"hessians must be False, True or {JACOBIAN_ONLY!r}, got "
+                                 f"{hessians!r}")
     robot = shape.robot
     nq = robot.dof
     nx = nq + 6 + robot.n + 2
@@ -320,9 +323,6 @@ def propagate(shape: Shape, integrate, *, hessians: Hessians = False,
     point_p = Yp[:, 9:12, 0].copy()
 
     dJ = dC = dJp = dCp = point_dJ = point_dJp = None
-    if hessians not in (False, True, JACOBIAN_ONLY):
-        raise ConfigurationError(f"hessians must be False, True or {JACOBIAN_ONLY!r}, got "
-                                 f"{hessians!r}")
     if hessians:
         # pass 2: second order along the total directions d_k = [e_k; Z_k] (q only for "J")
         m2 = nq if hessians == JACOBIAN_ONLY else m

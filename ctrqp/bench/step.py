@@ -42,17 +42,26 @@ def _stats(values) -> dict:
             "n": int(arr.size)}
 
 
+def _loop_configuration(pkg):
+    """Package ``pkg``'s ``Configuration`` where its control loop steps configurations
+    (``Configuration(..., check_stability)``), else ``None`` (an older release)."""
+    config = getattr(pkg, "Configuration", None)
+    if config is None or "check_stability" not in inspect.signature(config).parameters:
+        return None
+    return config
+
+
 def loop_kinematics(pkg):
     """The kinematics of one step of package ``pkg``'s control loop: from the previous
     step's configuration (``guess``, see :func:`previous_step`) integrated to ``q`` -- a
-    warm start without the test at construction -- the stack's kinematics, then the
-    shape's Jacobi test (recorded per
-    step; read from the first-order pass). ``guess`` may also be a shape (a configuration
-    warm-started from it). A release without ``Configuration(..., check_stability)`` gets
-    its ``tasks.prepare`` (which tests at construction, where it tests at all)."""
+    warm start without the test at construction -- the stack's kinematics, then the shape's
+    Jacobi test (recorded per step; read from the first-order pass). ``guess`` may also be a
+    shape (a configuration warm-started from it). A release without
+    ``Configuration(..., check_stability)`` gets its ``tasks.prepare`` (which tests at
+    construction, where it tests at all)."""
     tasks = importlib.import_module(f"{pkg.__name__}.tasks")
-    config = getattr(pkg, "Configuration", None)
-    if config is None or "check_stability" not in inspect.signature(config).parameters:
+    config = _loop_configuration(pkg)
+    if config is None:
         return tasks.prepare
 
     def prepare(robot, q, stack, wrench=None, guess=None):
@@ -70,11 +79,10 @@ def loop_kinematics(pkg):
 def previous_step(code, q, wrench):
     """The previous control step's state for :func:`loop_kinematics`: its configuration
     with the stack's kinematics computed (as the loop left it), or for a release without
-    configurations its shape; ``(state, its tip)``."""
+    such configurations its shape; ``(state, its tip)``."""
     pkg = code["pkg"]
-    config = getattr(pkg, "Configuration", None)
-    if code["prepare"] is getattr(importlib.import_module(f"{pkg.__name__}.tasks"),
-                                  "prepare", None) or config is None:
+    config = _loop_configuration(pkg)
+    if config is None:
         shape = code["robot"].solve(q, wrench)
         return shape, shape.tip_position
     cfg = config(code["robot"], q, wrench, check_stability=False)

@@ -93,7 +93,7 @@ def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
     """Stages 0-7 (see the module notes; without ``fallbacks`` only 0-4: the solver as it was
     before stages 5-7) for validated inputs."""
     yu = initial_guess(robot, guess) if start is None else start
-    start = yu if guess is not None else cold_start(robot, q)  # an unloaded Newton's start
+    unloaded_start = yu if guess is not None else cold_start(robot, q)
     loaded = bool(np.any(w != 0.0))
     res = stall = None
     method = "chord"
@@ -103,10 +103,10 @@ def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
     if not converged(res):
         method = "newton"
     if not converged(res) and (guess is not None or not loaded):
-        res = search.newton(robot, q, w, start)
+        res = search.newton(robot, q, w, unloaded_start)
     if not converged(res) and loaded:
         method = "continuation"
-        res, stall = continuation(robot, q, w, start, search)
+        res, stall = continuation(robot, q, w, unloaded_start, search)
     if not converged(res):
         method = "restarts"
         res = restarts(robot, q, w, yu, search)
@@ -179,7 +179,7 @@ def solve_shape(robot, q, wrench=None, *, guess=None, check_stability: bool = Tr
     ``prefer_stable=False`` returns the first equilibrium a cold solve finds, stable or not
     (no stage 8). ``start`` (with a :class:`Shape` guess): the ``y_u(0)`` that stages 0-4
     start from in place of ``guess.y_u0`` (a predictor along the branch, as
-    :meth:`Configuration.integrate <ctrqp.configuration.Configuration.integrate>` makes),
+    :meth:`Configuration.predicted <ctrqp.configuration.Configuration.predicted>` makes),
     with the guess's boundary Jacobian.
     """
     q = robot.check_q(q)
