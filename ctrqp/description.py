@@ -310,10 +310,8 @@ class RobotDescription:
         q[1::2] = ends - self.lengths
         return self.check_q(q, strict=strict)
 
-    def random_q(self, rng: np.random.Generator, *, gamma_range: tuple[float, float] | None = None,
-                 alpha_range: tuple[float, float] = (-math.pi, math.pi)) -> np.ndarray:
-        """A random joint vector of the joint space: uniform alphas and exposed lengths within
-        :attr:`gamma_bounds` (intersected with ``gamma_range``), with every ``beta_i <= 0``."""
+    def _sample_bounds(self, gamma_range: tuple[float, float] | None) -> tuple[np.ndarray,
+                                                                              np.ndarray]:
         lo, hi = self.gamma_bounds
         if gamma_range is not None:
             lo = np.maximum(lo, gamma_range[0])
@@ -321,12 +319,40 @@ class RobotDescription:
         hi = np.minimum(hi, self.lengths)
         if np.any(lo > hi):
             raise ConfigurationError(f"no exposed lengths in [{lo.tolist()}, {hi.tolist()}] m")
+        return lo, hi
+
+    def random_q(self, rng: np.random.Generator, *, gamma_range: tuple[float, float] | None = None,
+                 alpha_range: tuple[float, float] = (-math.pi, math.pi)) -> np.ndarray:
+        """A random joint vector of the joint space: uniform alphas and exposed lengths within
+        :attr:`gamma_bounds` (intersected with ``gamma_range``), with every ``beta_i <= 0``."""
+        lo, hi = self._sample_bounds(gamma_range)
         for _ in range(1000):
             gamma = rng.uniform(lo, hi)
             ends = np.cumsum(gamma[::-1])[::-1]
             if np.all(ends <= self.lengths):
                 return self.q_from(rng.uniform(*alpha_range, size=self.n), gamma)
         raise ConfigurationError("could not sample exposed lengths that fit the tube lengths")
+
+    def random_qs(self, rng: np.random.Generator, count: int, *,
+                  gamma_range: tuple[float, float] | None = None,
+                  alpha_range: tuple[float, float] = (-math.pi, math.pi)) -> np.ndarray:
+        """``count`` joint vectors (``count x 2n``), bit for bit those of ``count`` calls of
+        :meth:`random_q` with ``rng`` (and ``rng`` left in the same state), drawn at once
+        where no sample is rejected (with :attr:`ordered_bases` none is), else one by one."""
+        lo, hi = self._sample_bounds(gamma_range)
+        n = self.n
+        state = rng.bit_generator.state
+        u = rng.random((count, 2 * n))
+        gamma = lo + (hi - lo) * u[:, :n]
+        ends = np.cumsum(gamma[:, ::-1], axis=1)[:, ::-1]
+        if not np.all(ends <= self.lengths):
+            rng.bit_generator.state = state
+            return np.array([self.random_q(rng, gamma_range=gamma_range,
+                                           alpha_range=alpha_range) for _ in range(count)])
+        q = np.empty((count, self.dof))
+        q[:, 0::2] = alpha_range[0] + (alpha_range[1] - alpha_range[0]) * u[:, n:]
+        q[:, 1::2] = ends - self.lengths
+        return q
 
 
 def _refuse_ends(betas: np.ndarray, ends: np.ndarray) -> None:

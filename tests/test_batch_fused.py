@@ -98,29 +98,38 @@ def test_bad_rows_between_swept_rows_keep_their_status(robot, qs):
     assert np.allclose(frame["tip"], out["tip"], rtol=0, atol=1e-10, equal_nan=True)
 
 
-def test_frame_maps_take_untwisted_rows_in_closed_form(robot, qs):
+def test_frame_maps_take_unloaded_rows_without_the_full_model(robot, qs):
     """A cold tip-frame map: the untwisted unloaded rows in closed form, within 1e-10 m and
-    1e-9 of the cold solve and closer to the SciPy reference than it; the twisted ones bit
+    1e-9 of the cold solve and closer to the SciPy reference than it; the twisted ones that
+    the reduced problem finds stable within 1e-10 m and 1e-9 of the cold solve; the rest bit
     for bit."""
     from reference import reference_tip
 
+    from ctrqp.mechanics.conjugate import MAX_PHASE_STEP
+    from ctrqp.mechanics.stages import MAX_ITER, TOLERANCE
     from ctrqp.mechanics.torsion import untwisted_poses
+    from ctrqp.mechanics.unloaded import twisted_poses
 
+    tp, every = robot.tube_table, np.ones(len(qs), bool)
     out = cb.evaluate(robot, qs, None, ("tip", "rotation"), engine="serial", progress=False)
-    closed = untwisted_poses(robot.tube_table, qs, np.ones(len(qs), bool))[0]
+    closed = untwisted_poses(tp, qs, every)[0]
+    reduced = twisted_poses(tp, qs, ~closed, robot.max_step, TOLERANCE, MAX_ITER, 20,
+                            MAX_PHASE_STEP, 8)[0]
     assert 0.25 * len(qs) < closed.sum() < 0.9 * len(qs)
+    assert 0.5 * (~closed).sum() < reduced.sum() <= (~closed).sum()
     checked = 0
     for i, q in enumerate(qs):
         ref = _cold(robot, q)
         assert out["status"][i] == (st.OK if ref.stable else st.UNSTABLE)
-        if not closed[i]:
+        if not (closed[i] or reduced[i]):
             assert np.array_equal(out["tip"][i], ref.tip_position)
             assert out["residual"][i] == ref.residual
             continue
-        assert ref.stable and out["residual"][i] == 0.0
+        assert ref.stable
+        assert out["residual"][i] == 0.0 if closed[i] else out["residual"][i] <= TOLERANCE
         assert np.max(np.abs(out["tip"][i] - ref.tip_position)) <= 1e-10
         assert np.max(np.abs(out["rotation"][i] - ref.rotations[-1])) <= 1e-9
-        if checked < 3:  # the closed form is exact: nearer the tight reference than RK6
+        if closed[i] and checked < 3:  # exact: nearer the tight reference than RK6
             g, _ = reference_tip(robot, q, np.zeros(6), ref.y_u0)
             assert (np.max(np.abs(out["rotation"][i] - g[:3, :3]))
                     <= np.max(np.abs(ref.rotations[-1] - g[:3, :3])) + 1e-12)

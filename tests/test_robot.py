@@ -222,6 +222,19 @@ def test_random_q_stays_in_the_joint_space(robot):
         robot.check_q(robot.random_q(rng), strict=True)
 
 
+@pytest.mark.parametrize("ordered", [True, False], ids=["ordered", "free-bases"])
+@pytest.mark.parametrize("gamma_range", [None, (0.01, 0.05)])
+def test_random_qs_are_the_random_q_draws_bit_for_bit(robot, ordered, gamma_range):
+    """At once where nothing is rejected (ordered bases), one by one otherwise (free bases
+    reject samples whose tube ends do not fit): the same rows and the same generator state."""
+    sampled = robot if ordered else Robot(robot.tubes, ordered_bases=False)
+    a, b = np.random.default_rng(5), np.random.default_rng(5)
+    one_by_one = np.array([sampled.random_q(a, gamma_range=gamma_range) for _ in range(64)])
+    at_once = sampled.random_qs(b, 64, gamma_range=gamma_range)
+    assert np.array_equal(one_by_one, at_once)
+    assert a.random() == b.random()
+
+
 def test_q_from_rejects_bad_inputs(robot):
     with pytest.raises(ConfigurationError):
         robot.q_from([0.0, 0.0], [0.03, 0.04, 0.08])

@@ -192,9 +192,8 @@ class Samples:
         for a in range(start, stop, SEGMENT):
             b = min(a + SEGMENT, stop)
             rng = np.random.default_rng([self.seed, a // SEGMENT])
-            seg = np.array([self.robot.random_q(rng, gamma_range=self.gamma_range,
-                                                alpha_range=self.alpha_range)
-                            for _ in range(b - a)])
+            seg = self.robot.random_qs(rng, b - a, gamma_range=self.gamma_range,
+                                       alpha_range=self.alpha_range)
             order = nearest_neighbour_order(seg)
             index.append(a + order)
             qs.append(seg[order])

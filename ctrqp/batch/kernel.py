@@ -11,12 +11,16 @@ no convergence, unstable equilibria) row by row through
 :func:`ctrqp.derivatives.kinematics_at` and :mod:`ctrqp.manipulability` (through
 :data:`~ctrqp.batch.quantities.QUANTITIES`).
 
-A cold map of the tip frame alone (quantities ``tip`` and ``rotation`` only) takes the
-unloaded rows that nothing twists (no two curved sections overlap) in closed form
-(:func:`ctrqp.mechanics.torsion.untwisted_poses`: circular arcs, no integration; residual
-0, status ``ok``: that equilibrium is unique and stable). They agree with the cold solve to
-its integration error, not bit for bit: on 179 such rows of 300 random samples of the paper
-robot the tip within 1.9e-11 m and the frame within 2.8e-10 (tested to 1e-10 m and 1e-9).
+A cold map of the tip frame alone (quantities ``tip`` and ``rotation`` only) takes its unloaded
+rows without the full model: those that nothing twists (no two curved sections overlap) in
+closed form (:func:`ctrqp.mechanics.torsion.untwisted_poses`: circular arcs, no integration;
+residual 0: that equilibrium is unique and stable), the twisted ones from the problem reduced
+to torsion (:func:`ctrqp.mechanics.unloaded.twisted_poses`: its Newton, one integration that
+carries the frame, and its Jacobi test, which has the full test's index); rows that the
+reduced Newton does not finish or finds unstable go on to the full model. They agree with the
+cold solve to its integration error, not bit for bit: on 1000 random samples of the paper
+robot the closed-form tips within 1.9e-11 m and frames within 2.8e-10, the reduced ones within
+1.0e-12 m and 1.5e-11 (tested to 1e-10 m and 1e-9).
 
 Starts (``start``):
 
@@ -46,11 +50,13 @@ from ctrqp.batch import status as st
 from ctrqp.batch.quantities import FIRST, QUANTITIES, SECOND, columns, order_needed
 from ctrqp.derivatives import JACOBIAN_ONLY, Hessians, kinematics_at
 from ctrqp.errors import ConfigurationError, ConvergenceError, CtrqpError, CtrqpWarning
+from ctrqp.mechanics.conjugate import MAX_PHASE_STEP
 from ctrqp.mechanics.shape import Shape
 from ctrqp.mechanics.shooting import solve_shape, stable_search
-from ctrqp.mechanics.stages import unknown_scale
+from ctrqp.mechanics.stages import MAX_ITER, TOLERANCE, unknown_scale
 from ctrqp.mechanics.sweep import cold_shapes, warm_shapes
 from ctrqp.mechanics.torsion import untwisted_poses
+from ctrqp.mechanics.unloaded import twisted_poses
 
 __all__ = ["ROW_SECONDS", "STARTS", "evaluate_chunk", "same_equilibrium"]
 
@@ -144,18 +150,27 @@ def _check(robot, q, w) -> int:
     return st.OK
 
 
-def _closed_form(robot, qs, unloaded, out, names, start) -> np.ndarray:
-    """Write the untwisted rows of ``unloaded`` in closed form where the map asks for the tip
-    frame alone (see the module notes); the rows written."""
+def _frames_without_model(robot, qs, unloaded, out, names, start) -> np.ndarray:
+    """Write the unloaded rows ``unloaded`` that need no full model where the map asks for
+    the tip frame alone (see the module notes); the rows written."""
     if start != "cold" or not FRAME_ONLY.issuperset(names) or not np.any(unloaded):
         return np.zeros(len(qs), dtype=bool)
-    done, tips, rotations = untwisted_poses(robot.tube_table, qs, unloaded)
+    tp = robot.tube_table
+    closed, tips, rotations = untwisted_poses(tp, qs, unloaded)
+    residuals = np.zeros(len(qs))
+    rest = unloaded & ~closed
+    if np.any(rest):
+        reduced, t2, r2, res2 = twisted_poses(tp, qs, rest, robot.max_step, TOLERANCE, MAX_ITER,
+                                               20, MAX_PHASE_STEP, 8)
+        tips[reduced], rotations[reduced], residuals[reduced] = t2[reduced], r2[reduced], \
+            res2[reduced]
+        closed = closed | reduced
     for name, values in (("tip", tips), ("rotation", rotations)):
         if name in out:
-            out[name][done] = values[done]
-    out["status"][done] = st.OK
-    out["residual"][done] = 0.0
-    return done
+            out[name][closed] = values[closed]
+    out["status"][closed] = st.OK
+    out["residual"][closed] = residuals[closed]
+    return closed
 
 
 def _presolved(robot, qs, todo, chain, start, order) -> list[Shape | None]:
@@ -192,7 +207,7 @@ def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequ
     chain[:1] = True
     checks = _checks(robot, qs, wrenches)
     unloaded = (checks == st.OK) & ~np.any(wrenches != 0.0, axis=1)
-    closed = _closed_form(robot, qs, unloaded, out, names, start)
+    closed = _frames_without_model(robot, qs, unloaded, out, names, start)
     presolved = _presolved(robot, qs, unloaded & ~closed, chain, start, order)
     stops = chain | (checks != st.OK)
     tried = np.full(m, start != "warm")

@@ -32,8 +32,10 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
 7. cold: Newton from the ``MULTISTART`` quasi-random starts of a Halton sequence in the box
    ``MULTISTART_BOX`` (a short line search, then a full one where the first pass came
    close), the first stable equilibrium found, else the first found;
-8. a cold solve that found an unstable equilibrium looks for a stable one: Newton from the
-   torsion sweep around it and from the starts of stage 7; the first stable equilibrium
+8. a cold solve that found an unstable equilibrium looks for a stable one: unloaded, first
+   in the problem reduced to torsion (its Newton from the torsion sweep around it, the
+   stable solutions by its Jacobi test, :mod:`ctrqp.mechanics.unloaded`), then Newton from
+   the torsion sweep around it and from the starts of stage 7; the first stable equilibrium
    (method ``"stable-search"``), else the unstable one (with the warning).
 
 Stages 5-7 run only where stages 0-4 fail, and stage 8 only where they found an unstable
@@ -57,6 +59,7 @@ import warnings
 import numpy as np
 
 from ctrqp.errors import ConfigurationError, ConvergenceError, UnstableEquilibriumWarning
+from ctrqp.mechanics.conjugate import MAX_PHASE_STEP
 from ctrqp.mechanics.folds import (
     MAX_SNAPS,
     MULTISTART,
@@ -85,6 +88,7 @@ from ctrqp.mechanics.stages import (
     scipy_root,
     unknown_scale,
 )
+from ctrqp.mechanics.unloaded import stable_sweep
 
 __all__ = ["TOLERANCE", "check_wrench", "find_equilibria", "solve_shape", "stable_search"]
 
@@ -130,9 +134,19 @@ def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
 
 
 def _prefer_stable(robot, q, w, shape: Shape, search) -> Shape:
-    """Stage 8, for a cold solve that found an unstable equilibrium: Newton from the torsion
-    sweep around it and from the multi-start's starts; the first stable equilibrium found
-    (method ``"stable-search"``), else ``shape``."""
+    """Stage 8, for a cold solve that found an unstable equilibrium: unloaded, first the
+    reduced problem's sweep around it (:func:`~ctrqp.mechanics.unloaded.stable_sweep`; its
+    stable solution, which the full Newton accepts); then Newton from the torsion sweep
+    around it and from the multi-start's starts; the first stable equilibrium found (method
+    ``"stable-search"``), else ``shape``."""
+    if not np.any(w != 0.0):
+        uz, found, _, _ = stable_sweep(robot.tube_table, q, shape.y_u0[:robot.n].copy(),
+                                       robot.max_step, TOLERANCE, MAX_ITER, 8, MAX_PHASE_STEP)
+        res = search.newton(robot, q, w, np.r_[uz, 0.0, 0.0], MAX_ITER, 8) if found else None
+        if converged(res):
+            reduced = build(robot, q, w, res, "stable-search")
+            if reduced.stable:
+                return reduced
     starts = (*restart_starts(robot, q, w, shape.y_u0), *multistart_starts(robot, MULTISTART))
     for start in starts:
         res = search.newton(robot, q, w, start, MAX_ITER, 8)

@@ -185,8 +185,9 @@ def continuation(robot, q, w, yu, search):
     return (*end[:5], res[5] + evals, True, end[7]), None
 
 
-RESTART_TORSION = (-2.0, 2.0, -4.0, 4.0, -6.0, 6.0, -8.0, 8.0, -10.0, 10.0)
-"""Offsets (1/m) of ``u_1z(0)`` tried by :func:`restarts`, smallest first."""
+RESTART_TORSION = torsion.SWEEP
+"""Offsets (1/m) of ``u_1z(0)`` tried by :func:`restarts`, smallest first (those of the
+reduced problem's sweep, :data:`ctrqp.mechanics.torsion.SWEEP`)."""
 
 
 def restart_starts(robot, q, w, yu) -> Iterator[np.ndarray]:

@@ -37,7 +37,8 @@ from numba import njit
 from ctrqp.mechanics import core
 from ctrqp.mechanics.jets import FASTMATH
 
-__all__ = ["predict", "residual", "start", "twisted", "untwisted_poses"]
+__all__ = ["SWEEP", "SWEEP_HALVINGS", "SWEEP_ITER", "integrate", "predict", "residual", "solve",
+           "start", "twisted", "untwisted_poses"]
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -69,12 +70,14 @@ def _coefficients(tp, present, curved, g, length, co):
         co[2, i] = length if present[g, i] else 0.0
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def _rhs(co, x, out, wk):
     """``out = length f(x)`` and its tangent columns on a segment of coefficients ``co``
-    (:func:`_coefficients`); ``x`` rows ``[theta_2..theta_n, u_1z..u_nz]``, columns ``[value,
-    d/du_1z(0) .. d/du_nz(0)]``; ``wk`` (4 x (1 + n)) scratch: ``u_x``, ``u_y`` by column,
-    ``sin``, ``cos theta_i`` by tube."""
+    (:func:`_coefficients`); ``x`` rows ``[theta_2..theta_n, u_1z..u_nz]`` and, where it has
+    ``2n`` rows, the twist angle ``psi_1`` of tube 1 (``psi_1' = u_1z``); columns ``[value,
+    d/du_1z(0) .. d/du_nz(0)]``; ``wk`` (4 x (1 + n)) scratch: ``u_x``, ``u_y`` by column
+    (the bending ``u_1xy`` of the value in ``wk[:2, 0]`` on return), ``sin``, ``cos theta_i``
+    by tube."""
     n = co.shape[1]
     nc = x.shape[1]
     wk[0, 0] = co[0, 0]
@@ -109,19 +112,59 @@ def _rhs(co, x, out, wk):
     for i in range(1, n):
         for k in range(nc):
             out[i - 1, k] = co[2, i] * (x[n - 1 + i, k] - x[n - 1, k])
+    if x.shape[0] == 2 * n:
+        for k in range(nc):
+            out[2 * n - 1, k] = co[2, 0] * x[n - 1, k]
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def residual(tp, q, uz, max_step):
-    """``(b, B)``: the torsion at the tube ends ``b_i = u_iz(s_e,i)`` of the reduced problem
-    from ``u_z(0) = uz`` and ``B = d b / d u_z(0)``, on the full model's grid and tableau."""
+def _frame_rhs(length, ux, uy, uz, F, out):
+    """``out = length (R u^, R e3)`` of the frame ``F = [R (row-major), p]`` under the body
+    curvature ``(ux, uy, uz)`` (eq. ode_kinematics)."""
+    for r in range(3):
+        a0, a1, a2 = F[3 * r], F[3 * r + 1], F[3 * r + 2]
+        out[3 * r] = length * (a1 * uz - a2 * uy)
+        out[3 * r + 1] = length * (a2 * ux - a0 * uz)
+        out[3 * r + 2] = length * (a0 * uy - a1 * ux)
+        out[9 + r] = length * a2
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _record(tp, present, x, nodes, j):
+    """Write the Jacobi frame of node ``j`` into ``nodes`` (``N x 2 x n x n``: ``X`` the
+    variations of the twist angles ``psi_i``, ``P = G J_i`` times those of ``u_iz``, by column
+    ``d/du_z(0)``); angles of tubes not ``present`` stay frozen at their last value."""
     n = tp.shape[0]
-    ns = 2 * n - 1
-    nc = 1 + n
-    A, bw = core.TABLEAU
-    stages = bw.shape[1]
-    _, _, present, curved, nominal = core.layout(tp, q)
-    x = np.zeros((ns, nc))
+    for k in range(n):
+        d1 = x[2 * n - 1, 1 + k]
+        nodes[j, 0, 0, k] = d1
+        for i in range(1, n):
+            if present[i] or j == 0:
+                nodes[j, 0, i, k] = x[i - 1, 1 + k] + d1
+            else:
+                nodes[j, 0, i, k] = nodes[j - 1, 0, i, k]
+        for i in range(n):
+            nodes[j, 1, i, k] = tp[i, 1] * x[n - 1 + i, 1 + k]
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _combine(y, k, h, weights, count, out):
+    """``out = y + h sum_{m < count} weights[m] k[m]`` (a stage or the step of the tableau;
+    ``out`` may be ``y``)."""
+    for r in range(y.shape[0]):
+        for c in range(y.shape[1]):
+            v = y[r, c]
+            for m in range(count):
+                v += h * weights[m] * k[m, r, c]
+            out[r, c] = v
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _initial(tp, q, uz, record):
+    """The reduced states at the base (rows of :func:`_rhs`; ``psi_1`` with ``record``) and
+    the frame ``[R (row-major), p]`` (12 x 1; empty without ``record``)."""
+    n = tp.shape[0]
+    x = np.zeros((2 * n if record else 2 * n - 1, 1 + n))
     for i in range(n):
         x[n - 1 + i, 0] = uz[i]
         x[n - 1 + i, 1 + i] = 1.0
@@ -129,38 +172,87 @@ def residual(tp, q, uz, max_step):
         x[i - 1, 0] = q[2 * i] - q[0] - q[2 * i + 1] * uz[i] + q[1] * uz[0]
         x[i - 1, 1] = q[1]
         x[i - 1, 1 + i] = -q[2 * i + 1]
-    kk = np.zeros((stages, ns, nc))
-    xt = np.empty((ns, nc))
-    wk = np.zeros((4, nc))
+    F = np.zeros((12 if record else 0, 1))
+    if record:  # psi_1(0) = alpha_1 - beta_1 u_1z(0), R(0) = R_z(psi_1(0)), p(0) = 0
+        x[2 * n - 1, 0] = q[0] - q[1] * uz[0]
+        x[2 * n - 1, 1] = -q[1]
+        c, s = math.cos(x[2 * n - 1, 0]), math.sin(x[2 * n - 1, 0])
+        F[0, 0], F[1, 0], F[3, 0], F[4, 0], F[8, 0] = c, -s, s, c, 1.0
+    return x, F
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def integrate(tp, q, uz, max_step, record):
+    """The reduced problem from ``u_z(0) = uz`` on the full model's grid and tableau:
+    ``(x, frame, nodes)``, ``x`` the states at the tip (rows of :func:`_rhs`, columns value
+    and ``d/du_z(0)``). With ``record``, also ``psi_1``, the tip ``frame = [R (row-major),
+    p]`` (value only) and the Jacobi frames at the base and every step (:func:`_record`);
+    else those are empty."""
+    n = tp.shape[0]
+    A, bw = core.TABLEAU
+    stages = bw.shape[1]
+    _, _, present, curved, nominal = core.layout(tp, q)
+    x, F = _initial(tp, q, uz, record)
+    total = 1
+    for g in range(nominal.shape[0] if record else 0):
+        total += core.steps_of(tp, nominal, curved, g, max_step)
+    nodes = np.zeros((total if record else 0, 2, n, n))
+    if record:
+        _record(tp, present[0], x, nodes, 0)
+    kk = np.zeros((stages, x.shape[0], x.shape[1]))
+    xt = np.empty(x.shape)
+    kf = np.zeros((stages, F.shape[0], 1))
+    Ft = np.empty(F.shape)
+    wk = np.zeros((4, 1 + n))
     co = np.zeros((3, n))
+    j = 1
     for g in range(nominal.shape[0]):
         nsteps = core.steps_of(tp, nominal, curved, g, max_step)
         h = 1.0 / nsteps
         _coefficients(tp, present, curved, g, nominal[g], co)
         for _ in range(nsteps):
-            for j in range(stages):
-                for r in range(ns):
-                    for k in range(nc):
-                        v = x[r, k]
-                        for m in range(j):
-                            v += h * A[j, m] * kk[m, r, k]
-                        xt[r, k] = v
-                _rhs(co, xt, kk[j], wk)
-            for r in range(ns):
-                for k in range(nc):
-                    v = x[r, k]
-                    for j in range(stages):
-                        v += h * bw[0, j] * kk[j, r, k]
-                    x[r, k] = v
-    return x[n - 1:, 0].copy(), x[n - 1:, 1:].copy()
+            for st in range(stages):
+                _combine(x, kk, h, A[st], st, xt)
+                _rhs(co, xt, kk[st], wk)
+                if record:
+                    _combine(F, kf, h, A[st], st, Ft)
+                    _frame_rhs(nominal[g], wk[0, 0], wk[1, 0], xt[n - 1, 0], Ft[:, 0],
+                               kf[st, :, 0])
+            _combine(x, kk, h, bw[0], stages, x)
+            if record:
+                _combine(F, kf, h, bw[0], stages, F)
+                _record(tp, present[g], x, nodes, j)
+                j += 1
+    return x, F[:, 0].copy(), nodes
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def predict(tp, q, max_step, tol, max_iter, max_halvings):
-    """Damped Newton on the reduced problem from ``u_z(0) = 0`` (Armijo backtracking on
-    ``|b|^2``, as :func:`~ctrqp.mechanics.core.newton`): ``(u_z(0), converged)``."""
+def residual(tp, q, uz, max_step):
+    """``(b, B)``: the torsion at the tube ends ``b_i = u_iz(s_e,i)`` of the reduced problem
+    from ``u_z(0) = uz`` and ``B = d b / d u_z(0)``, on the full model's grid and tableau."""
     n = tp.shape[0]
-    uz = np.zeros(n)
+    x, _, _ = integrate(tp, q, uz, max_step, False)
+    return x[n - 1:2 * n - 1, 0].copy(), x[n - 1:2 * n - 1, 1:].copy()
+
+
+SWEEP = (-2.0, 2.0, -4.0, 4.0, -6.0, 6.0, -8.0, 8.0, -10.0, 10.0)
+"""Offsets (1/m) of ``u_1z(0)`` from which :func:`solve` tries again where Newton from zero
+fails, smallest first (the full model's torsion sweep,
+:func:`~ctrqp.mechanics.stages.restarts`, tries the same)."""
+
+SWEEP_ITER = 10
+"""Newton iterations from each start of :data:`SWEEP` (line search: up to
+:data:`SWEEP_HALVINGS` halvings), as the full model's sweep."""
+
+SWEEP_HALVINGS = 8
+"""Halvings of the line search from each start of :data:`SWEEP`."""
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def predict(tp, q, uz0, max_step, tol, max_iter, max_halvings):
+    """Damped Newton on the reduced problem from ``u_z(0) = uz0`` (Armijo backtracking on
+    ``|b|^2``, as :func:`~ctrqp.mechanics.core.newton`): ``(u_z(0), converged)``."""
+    uz = uz0.copy()
     b, B = residual(tp, q, uz, max_step)
     sq = np.sum(b * b)
     for _ in range(max_iter):
@@ -186,17 +278,39 @@ def predict(tp, q, max_step, tol, max_iter, max_halvings):
 
 
 @njit(cache=True, fastmath=FASTMATH)
+def solve(tp, q, max_step, tol, max_iter, max_halvings):
+    """The reduced problem's solution ``(u_z(0), converged)``: Newton from zero
+    (:func:`predict`, ``max_iter`` iterations, ``max_halvings`` halvings), then from the
+    starts ``u_1z(0) = du`` of :data:`SWEEP` (:data:`SWEEP_ITER`, :data:`SWEEP_HALVINGS`) until
+    one converges -- deterministic."""
+    n = tp.shape[0]
+    uz0 = np.zeros(n)
+    try:
+        uz, ok = predict(tp, q, uz0, max_step, tol, max_iter, max_halvings)
+    except Exception:  # a singular B in numba's LAPACK call
+        ok = False
+    for du in SWEEP:
+        if ok:
+            break
+        uz0[0] = du
+        try:
+            uz, ok = predict(tp, q, uz0, max_step, tol, SWEEP_ITER, SWEEP_HALVINGS)
+        except Exception:
+            ok = False
+    if not ok:
+        uz = np.zeros(n)
+    return uz, ok
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def start(tp, q, max_step, tol, max_iter, max_halvings):
     """The start ``y_u(0)`` of a cold unloaded Newton: zero where the configuration has no
-    twist (:func:`twisted`) or the reduced Newton fails, else ``[u_z(0), 0, 0]`` from
-    :func:`predict`."""
+    twist (:func:`twisted`) or the reduced problem is not solved, else ``[u_z(0), 0, 0]`` from
+    :func:`solve`."""
     yu = np.zeros(tp.shape[0] + 2)
     if not twisted(core.layout(tp, q)[3]):
         return yu
-    try:
-        uz, ok = predict(tp, q, max_step, tol, max_iter, max_halvings)
-    except Exception:  # a singular B in numba's LAPACK call
-        return yu
+    uz, ok = solve(tp, q, max_step, tol, max_iter, max_halvings)
     if ok:
         yu[:tp.shape[0]] = uz
     return yu

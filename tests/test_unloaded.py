@@ -1,0 +1,90 @@
+"""Twisted unloaded equilibria from the reduced problem (:mod:`ctrqp.mechanics.unloaded`):
+its tip frames against the full model's solve, its Jacobi test against the full test, on
+stable and unstable rows of three robots."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from ctrqp.mechanics import core, torsion
+from ctrqp.mechanics.conjugate import MAX_PHASE_STEP, jacobi_count
+from ctrqp.mechanics.stages import MAX_ITER, TOLERANCE
+from ctrqp.mechanics.unloaded import reduced_count, twisted_poses
+from ctrqp.robot import preset
+
+
+def _twisted_rows(robot, count, seed):
+    rng = np.random.default_rng(seed)
+    tp = robot.tube_table
+    rows = []
+    while len(rows) < count:
+        q = robot.random_q(rng)
+        if torsion.twisted(core.layout(tp, q)[3]):
+            rows.append(q)
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("name, count", [("paper", 400), ("two_tube", 150),
+                                         ("four_tube", 150)])
+def test_reduced_test_counts_as_the_full_test(name, count):
+    """The reduced index (conjugate points, negative tip eigenvalues) equals the full
+    model's on every row where the reduced Newton converges, unstable rows included."""
+    robot = preset(name)
+    tp, w = robot.tube_table, np.zeros(6)
+    unstable = compared = 0
+    for q in _twisted_rows(robot, count, 3):
+        uz, ok = torsion.solve(tp, q, robot.max_step, TOLERANCE, MAX_ITER, 20)
+        if not ok:
+            continue
+        nodes = torsion.integrate(tp, q, uz, robot.max_step, True)[2]
+        conjugate, negative = reduced_count(tp, q, nodes, MAX_PHASE_STEP)
+        full = jacobi_count(tp, q, w, np.r_[uz, 0.0, 0.0], robot.max_step, 0, MAX_PHASE_STEP)
+        assert conjugate >= 0
+        assert (conjugate, negative) == (full[0], full[1])
+        compared += 1
+        unstable += full[0] + full[1] > 0
+    assert compared >= 0.9 * count
+    if name == "paper":
+        assert unstable >= 3  # the set has unstable equilibria to tell apart
+
+
+def test_recording_leaves_the_residual_as_it_is(robot):
+    tp = robot.tube_table
+    q = _twisted_rows(robot, 1, 5)[0]
+    uz = np.array([0.4, -0.9, 1.7])
+    b, B = torsion.residual(tp, q, uz, robot.max_step)
+    x, frame, nodes = torsion.integrate(tp, q, uz, robot.max_step, True)
+    n = robot.n
+    assert np.allclose(x[n - 1:2 * n - 1, 0], b, rtol=0, atol=1e-14)
+    assert np.allclose(x[n - 1:2 * n - 1, 1:], B, rtol=0, atol=1e-12)
+    assert frame.shape == (12,) and nodes.shape[1:] == (2, n, n)
+    assert np.allclose(nodes[-1, 1], tp[:, 1, None] * B, rtol=0, atol=1e-16)
+    empty = torsion.integrate(tp, q, uz, robot.max_step, False)
+    assert empty[1].size == 0 and empty[2].size == 0
+
+
+@pytest.mark.parametrize("name", ["paper", "four_tube"])
+def test_twisted_poses_are_the_cold_solves(name):
+    """Stable rows within 1e-10 m and 1e-9 of ``robot.solve``; the untwisted and unstable
+    ones are left to the full model."""
+    robot = preset(name)
+    rng = np.random.default_rng(11)
+    qs = np.array([robot.random_q(rng) for _ in range(150)])
+    tp = robot.tube_table
+    twisted = np.array([torsion.twisted(core.layout(tp, q)[3]) for q in qs])
+    done, tips, rotations, residuals = twisted_poses(tp, qs, twisted, robot.max_step,
+                                                     TOLERANCE, MAX_ITER, 20, MAX_PHASE_STEP, 8)
+    assert not np.any(done & ~twisted) and done.sum() >= 0.8 * twisted.sum()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for i in np.flatnonzero(twisted):
+            shape = robot.solve(qs[i], check_stability=False)
+            if not done[i]:
+                continue
+            assert shape.stable
+            assert np.max(np.abs(tips[i] - shape.tip_position)) <= 1e-10
+            assert np.max(np.abs(rotations[i] - shape.rotations[-1])) <= 1e-9
+            assert residuals[i] <= TOLERANCE
