@@ -86,7 +86,7 @@ def test_bad_rows_between_swept_rows_keep_their_status(robot, qs):
     bad[5, 1] = 0.02  # beta_1 > 0
     w = np.zeros((8, 6))
     w[6, 2] = -0.05  # a loaded row: solved row by row
-    out = cb.evaluate(robot, bad, w, ("tip", "J"), engine="serial", progress=False)
+    out = cb.evaluate(robot, bad, w, ("tip", "C"), engine="serial", progress=False)
     assert out["status"][2] == st.INVALID and out["status"][5] == st.OUTSIDE
     assert np.all(np.isnan(out["tip"][[2, 5]]))
     for i in (0, 1, 3, 4, 6, 7):
@@ -105,9 +105,9 @@ def test_frame_maps_take_unloaded_rows_without_the_full_model(robot, qs):
     for bit."""
     from reference import reference_tip
 
+    from ctrqp.mechanics.arcs import untwisted_poses
     from ctrqp.mechanics.conjugate import MAX_PHASE_STEP
     from ctrqp.mechanics.stages import MAX_ITER, TOLERANCE
-    from ctrqp.mechanics.torsion import untwisted_poses
     from ctrqp.mechanics.unloaded import twisted_poses
 
     tp, every = robot.tube_table, np.ones(len(qs), bool)
@@ -135,6 +135,35 @@ def test_frame_maps_take_unloaded_rows_without_the_full_model(robot, qs):
                     <= np.max(np.abs(ref.rotations[-1] - g[:3, :3])) + 1e-12)
             assert np.max(np.abs(out["tip"][i] - g[:3, 3])) <= 1e-11
             checked += 1
+
+
+def test_jacobian_maps_take_untwisted_rows_in_closed_form(robot, qs):
+    """A cold map of the tip, J and the VMIs: the untwisted unloaded rows in closed form
+    (J and the indices within 1e-8 relative, the tip within 1e-10 m of ``robot.kinematics``),
+    the twisted ones bit for bit."""
+    from ctrqp import manipulability as mp
+    from ctrqp.derivatives import kinematics_at
+    from ctrqp.mechanics.arcs import untwisted_poses
+
+    rho = np.array([0.0, 1.0, 0.0])
+    out = cb.evaluate(robot, qs, None, ("tip", "J", "vmi", "oriented_vmi"),
+                      directions={"oriented_vmi": rho}, engine="serial", progress=False)
+    closed = untwisted_poses(robot.tube_table, qs, np.ones(len(qs), bool))[0]
+    assert 0.25 * len(qs) < closed.sum() < 0.9 * len(qs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ctrqp.CtrqpWarning)
+        for i, q in enumerate(qs):
+            kin = kinematics_at(_cold(robot, q))
+            values = {"vmi": mp.vmi(kin.Jp).value,
+                      "oriented_vmi": mp.oriented_vmi(kin.Jp, rho).value}
+            if not closed[i]:
+                assert np.array_equal(out["J"][i], kin.J)
+                assert all(out[k][i] == v for k, v in values.items())
+                continue
+            assert out["status"][i] == st.OK
+            assert np.max(np.abs(out["tip"][i] - kin.shape.tip_position)) <= 1e-10
+            assert np.max(np.abs(out["J"][i] - kin.J)) <= 1e-8 * np.max(np.abs(kin.J))
+            assert all(abs(out[k][i] - v) <= 1e-8 * v for k, v in values.items())
 
 
 @pytest.mark.parametrize("wrench", [None, [0.02, -0.03, 0.05, 0.0, 0.0, 0.0],

@@ -13,14 +13,18 @@ no convergence, unstable equilibria) row by row through
 
 A cold map of the tip frame alone (quantities ``tip`` and ``rotation`` only) takes its unloaded
 rows without the full model: those that nothing twists (no two curved sections overlap) in
-closed form (:func:`ctrqp.mechanics.torsion.untwisted_poses`: circular arcs, no integration;
+closed form (:func:`ctrqp.mechanics.arcs.untwisted_poses`: circular arcs, no integration;
 residual 0: that equilibrium is unique and stable), the twisted ones from the problem reduced
 to torsion (:func:`ctrqp.mechanics.unloaded.twisted_poses`: its Newton, one integration that
 carries the frame, and its Jacobi test, which has the full test's index); rows that the
-reduced Newton does not finish or finds unstable go on to the full model. They agree with the
-cold solve to its integration error, not bit for bit: on 1000 random samples of the paper
-robot the closed-form tips within 1.9e-11 m and frames within 2.8e-10, the reduced ones within
-1.0e-12 m and 1.5e-11 (tested to 1e-10 m and 1e-9).
+reduced problem does not solve or finds no stable equilibrium for go on to the full model. A
+cold map of quantities of :data:`ARC_QUANTITIES` (the tip frame, ``J`` and the VMIs) takes
+the untwisted unloaded rows in closed form with their Jacobian
+(:func:`ctrqp.mechanics.arcs.untwisted_jacobians`). Those rows agree with the cold solve to
+its integration error or its tolerance, not bit for bit: on random samples of the paper
+robot the closed-form tips within 1.9e-11 m and frames within 2.8e-10, the reduced ones
+within 1.0e-12 m and 1.5e-11, the closed-form ``J`` within 5.4e-11 relative (2.1e-9 on the
+two-tube robot); tested to 1e-10 m, 1e-9 and 1e-8.
 
 Starts (``start``):
 
@@ -43,6 +47,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping, Sequence
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -50,12 +55,12 @@ from ctrqp.batch import status as st
 from ctrqp.batch.quantities import FIRST, QUANTITIES, SECOND, columns, order_needed
 from ctrqp.derivatives import JACOBIAN_ONLY, Hessians, kinematics_at
 from ctrqp.errors import ConfigurationError, ConvergenceError, CtrqpError, CtrqpWarning
+from ctrqp.mechanics.arcs import untwisted_jacobians, untwisted_poses
 from ctrqp.mechanics.conjugate import MAX_PHASE_STEP
 from ctrqp.mechanics.shape import Shape
 from ctrqp.mechanics.shooting import solve_shape, stable_search
 from ctrqp.mechanics.stages import MAX_ITER, TOLERANCE, unknown_scale
 from ctrqp.mechanics.sweep import cold_shapes, warm_shapes
-from ctrqp.mechanics.torsion import untwisted_poses
 from ctrqp.mechanics.unloaded import twisted_poses
 
 __all__ = ["ROW_SECONDS", "STARTS", "evaluate_chunk", "same_equilibrium"]
@@ -72,6 +77,9 @@ WARM_METHODS = ("chord", "newton")
 """Solve methods of a warm start that is kept without a cold check."""
 
 FRAME_ONLY = frozenset({"tip", "rotation"})
+"""Quantities for which a cold map takes every unloaded row without the full model."""
+
+ARC_QUANTITIES = FRAME_ONLY | {"J", "vmi", "oriented_vmi"}
 """Quantities for which a cold map takes the untwisted unloaded rows in closed form."""
 
 SAME = 1e-6
@@ -150,16 +158,26 @@ def _check(robot, q, w) -> int:
     return st.OK
 
 
-def _frames_without_model(robot, qs, unloaded, out, names, start) -> np.ndarray:
-    """Write the unloaded rows ``unloaded`` that need no full model where the map asks for
-    the tip frame alone (see the module notes); the rows written."""
-    if start != "cold" or not FRAME_ONLY.issuperset(names) or not np.any(unloaded):
+def _without_model(robot, qs, unloaded, out, names, start, directions) -> np.ndarray:
+    """Write the unloaded rows ``unloaded`` that need no full model where the map asks only
+    for quantities of :data:`ARC_QUANTITIES` (see the module notes); the rows written."""
+    if start != "cold" or not ARC_QUANTITIES.issuperset(names) or not np.any(unloaded):
         return np.zeros(len(qs), dtype=bool)
     tp = robot.tube_table
-    closed, tips, rotations = untwisted_poses(tp, qs, unloaded)
     residuals = np.zeros(len(qs))
-    rest = unloaded & ~closed
-    if np.any(rest):
+    failed = np.zeros(len(qs), dtype=bool)
+    if not FRAME_ONLY.issuperset(names):
+        closed, tips, rotations, J, Jp = untwisted_jacobians(tp, qs, unloaded)
+        for i in np.flatnonzero(closed):
+            kin = SimpleNamespace(J=J[i], Jp=Jp[i])
+            for name in set(names) - FRAME_ONLY:
+                try:
+                    out[name][i] = QUANTITIES[name].compute(None, kin, directions.get(name))
+                except CtrqpError:
+                    failed[i] = True
+    else:
+        closed, tips, rotations = untwisted_poses(tp, qs, unloaded)
+        rest = unloaded & ~closed
         reduced, t2, r2, res2 = twisted_poses(tp, qs, rest, robot.max_step, TOLERANCE, MAX_ITER,
                                                20, MAX_PHASE_STEP, 8)
         tips[reduced], rotations[reduced], residuals[reduced] = t2[reduced], r2[reduced], \
@@ -168,7 +186,7 @@ def _frames_without_model(robot, qs, unloaded, out, names, start) -> np.ndarray:
     for name, values in (("tip", tips), ("rotation", rotations)):
         if name in out:
             out[name][closed] = values[closed]
-    out["status"][closed] = st.OK
+    out["status"][closed] = np.where(failed[closed], st.QUANTITY_FAILED, st.OK)
     out["residual"][closed] = residuals[closed]
     return closed
 
@@ -207,7 +225,7 @@ def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequ
     chain[:1] = True
     checks = _checks(robot, qs, wrenches)
     unloaded = (checks == st.OK) & ~np.any(wrenches != 0.0, axis=1)
-    closed = _frames_without_model(robot, qs, unloaded, out, names, start)
+    closed = _without_model(robot, qs, unloaded, out, names, start, dirs)
     presolved = _presolved(robot, qs, unloaded & ~closed, chain, start, order)
     stops = chain | (checks != st.OK)
     tried = np.full(m, start != "warm")

@@ -20,11 +20,7 @@ usually accepts it without an iteration.
 
 Where no two curved sections overlap (:func:`twisted` is false) nothing twists: ``u_z = 0``,
 ``theta_i = alpha_i - alpha_1``, the start is ``y_u(0) = 0`` without an integration, and the
-backbone is a chain of circular arcs whose tip frame :func:`untwisted_poses` gives in closed
-form (each arc ``exp(l_g u_g^)``, ``u_g`` the constant bending of segment ``g``). That
-equilibrium is the only one and it is stable: the energy reduced to the twist angles is then
-``sum_i G J_i / 2 int theta_i'^2 ds`` plus a constant, strictly convex with the base angles
-fixed.
+backbone is a chain of circular arcs (:mod:`ctrqp.mechanics.arcs`).
 """
 
 from __future__ import annotations
@@ -38,7 +34,7 @@ from ctrqp.mechanics import core
 from ctrqp.mechanics.jets import FASTMATH
 
 __all__ = ["SWEEP", "SWEEP_HALVINGS", "SWEEP_ITER", "integrate", "predict", "residual", "solve",
-           "start", "twisted", "untwisted_poses"]
+           "start", "twisted"]
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -314,60 +310,3 @@ def start(tp, q, max_step, tol, max_iter, max_halvings):
     if ok:
         yu[:tp.shape[0]] = uz
     return yu
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def _arc(R, p, ux, uy, length):
-    """Advance the frame ``(R, p)`` in place along an arc of constant bending ``(ux, uy, 0)``
-    (body frame) and arc length ``length``: ``p += R d``, ``R = R exp(length u^)``."""
-    k = math.hypot(ux, uy)
-    if k * length == 0.0:
-        for r in range(3):
-            p[r] += length * R[r, 2]
-        return
-    ax, ay = ux / k, uy / k
-    sn, cs = math.sin(k * length), math.cos(k * length)
-    d0, d1, d2 = ay * (1.0 - cs) / k, -ax * (1.0 - cs) / k, sn / k
-    # exp(t a^) for a = (ax, ay, 0): I + sin a^ + (1 - cos) a^2
-    E = np.empty((3, 3))
-    E[0, 0], E[0, 1], E[0, 2] = 1.0 - (1.0 - cs) * ay * ay, (1.0 - cs) * ax * ay, sn * ay
-    E[1, 0], E[1, 1], E[1, 2] = (1.0 - cs) * ax * ay, 1.0 - (1.0 - cs) * ax * ax, -sn * ax
-    E[2, 0], E[2, 1], E[2, 2] = -sn * ay, sn * ax, cs
-    for r in range(3):
-        p[r] += R[r, 0] * d0 + R[r, 1] * d1 + R[r, 2] * d2
-    R[:] = R @ E
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def untwisted_poses(tp, qs, todo):
-    """Closed-form tip frames of the unloaded rows ``todo`` of ``qs`` that nothing twists
-    (:func:`twisted` false): ``(done, tips (m x 3), rotations (m x 3 x 3))``, ``done`` the rows
-    computed (the others are left zero)."""
-    m, n = qs.shape[0], tp.shape[0]
-    done = np.zeros(m, np.bool_)
-    tips = np.zeros((m, 3))
-    rotations = np.zeros((m, 3, 3))
-    for row in range(m):
-        if not todo[row]:
-            continue
-        q = qs[row]
-        _, _, present, curved, nominal = core.layout(tp, q)
-        if twisted(curved):
-            continue
-        R = rotations[row]
-        c, s = math.cos(q[0]), math.sin(q[0])
-        R[0, 0], R[0, 1], R[1, 0], R[1, 1], R[2, 2] = c, -s, s, c, 1.0
-        for g in range(nominal.shape[0]):
-            K = 0.0
-            for i in range(n):
-                if present[g, i]:
-                    K += tp[i, 0]
-            ux = uy = 0.0
-            for i in range(n):
-                if curved[g, i]:
-                    w = tp[i, 0] * tp[i, 2] / K
-                    ux += w * math.cos(q[2 * i] - q[0])
-                    uy += w * math.sin(q[2 * i] - q[0])
-            _arc(R, tips[row], ux, uy, nominal[g])
-        done[row] = True
-    return done, tips, rotations
