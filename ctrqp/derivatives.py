@@ -34,6 +34,7 @@ from ctrqp.errors import ConfigurationError
 from ctrqp.mechanics import core
 from ctrqp.mechanics.shape import Shape
 from ctrqp.mechanics.shooting import solve_shape
+from ctrqp.mechanics.state import first_order_twists, omega
 
 JACOBIAN_ONLY: Final = "J"
 """``hessians=JACOBIAN_ONLY``: the q-derivatives of ``J`` (and ``Jp``) without those of ``C``
@@ -129,45 +130,6 @@ def check_points(shape: Shape, points: Sequence[float] | None) -> np.ndarray:
     return np.minimum(arr, tip)
 
 
-@njit(cache=True)
-def _dot_rows(Y, ca, i, Yb, cb, j):
-    """Row ``i`` of ``R_a`` times row ``j`` of ``R_b`` (rotations row-major in rows 0..8 of
-    column ``ca`` of ``Y`` and ``cb`` of ``Yb``)."""
-    return (Y[3 * i, ca] * Yb[3 * j, cb] + Y[3 * i + 1, ca] * Yb[3 * j + 1, cb]
-            + Y[3 * i + 2, ca] * Yb[3 * j + 2, cb])
-
-
-@njit(cache=True)
-def _omega(Y, ca, Yb, cb):
-    """``vee(skew(R_a R_b^T))`` (a 3-tuple) with ``R_a`` from column ``ca`` of ``Y`` and
-    ``R_b`` from column ``cb`` of ``Yb``."""
-    return (0.5 * (_dot_rows(Y, ca, 2, Yb, cb, 1) - _dot_rows(Y, ca, 1, Yb, cb, 2)),
-            0.5 * (_dot_rows(Y, ca, 0, Yb, cb, 2) - _dot_rows(Y, ca, 2, Yb, cb, 0)),
-            0.5 * (_dot_rows(Y, ca, 1, Yb, cb, 0) - _dot_rows(Y, ca, 0, Yb, cb, 1)))
-
-
-@njit(cache=True)
-def first_order_twists(Y0, Yd):
-    """Spatial twists ``[v, omega]`` (6 x K) and position derivatives (3 x K) of the first
-    derivatives ``Yd`` (NS x K) of a state ``Y0`` (NS,): ``omega = (R_k R^T)^vee``,
-    ``v = p_k - omega x p``."""
-    K = Yd.shape[1]
-    Y0c = np.empty((Y0.shape[0], 1))
-    Y0c[:, 0] = Y0
-    T = np.empty((6, K))
-    P = np.empty((3, K))
-    p = Y0[9:12]
-    for k in range(K):
-        om = _omega(Yd, k, Y0c, 0)
-        for i in range(3):
-            P[i, k] = Yd[9 + i, k]
-            T[3 + i, k] = om[i]
-        T[0, k] = Yd[9, k] - (om[1] * p[2] - om[2] * p[1])
-        T[1, k] = Yd[10, k] - (om[2] * p[0] - om[0] * p[2])
-        T[2, k] = Yd[11, k] - (om[0] * p[1] - om[1] * p[0])
-    return T, P
-
-
 @functools.lru_cache(maxsize=8)
 def pair_index(nq: int, m: int) -> np.ndarray:
     """Column of the second-order pair (a, b) = (b, a), a < nq, a <= b < m, in the jets'
@@ -198,13 +160,13 @@ def second_order_twists(Y0, Y1, Y2, index, nq):
     dP = np.empty((3, m, nq))
     omegas = np.empty((m, 3))
     for k in range(m):
-        omegas[k, 0], omegas[k, 1], omegas[k, 2] = _omega(Y1, k, Y0c, 0)
+        omegas[k, 0], omegas[k, 1], omegas[k, 2] = omega(Y1, k, Y0c, 0)
     for k in range(m):
         om = (omegas[k, 0], omegas[k, 1], omegas[k, 2])
         for a in range(nq):
             c = index[k, a]
-            w2 = _omega(Y2, c, Y0c, 0)
-            w11 = _omega(Y1, k, Y1, a)
+            w2 = omega(Y2, c, Y0c, 0)
+            w11 = omega(Y1, k, Y1, a)
             d_om = (w2[0] + w11[0], w2[1] + w11[1], w2[2] + w11[2])
             pka = Y2[9:12, c]
             pa = Y1[9:12, a]

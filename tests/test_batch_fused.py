@@ -108,13 +108,13 @@ def test_frame_maps_take_unloaded_rows_without_the_full_model(robot, qs):
     from ctrqp.mechanics.arcs import untwisted_poses
     from ctrqp.mechanics.conjugate import MAX_PHASE_STEP
     from ctrqp.mechanics.stages import MAX_ITER, TOLERANCE
-    from ctrqp.mechanics.unloaded import twisted_poses
+    from ctrqp.mechanics.unloaded import twisted_rows
 
     tp, every = robot.tube_table, np.ones(len(qs), bool)
     out = cb.evaluate(robot, qs, None, ("tip", "rotation"), engine="serial", progress=False)
     closed = untwisted_poses(tp, qs, every)[0]
-    reduced = twisted_poses(tp, qs, ~closed, robot.max_step, TOLERANCE, MAX_ITER, 20,
-                            MAX_PHASE_STEP, 8)[0]
+    reduced = twisted_rows(tp, qs, ~closed, robot.max_step, TOLERANCE, MAX_ITER, 20,
+                           MAX_PHASE_STEP, 8, False)[0]
     assert 0.25 * len(qs) < closed.sum() < 0.9 * len(qs)
     assert 0.5 * (~closed).sum() < reduced.sum() <= (~closed).sum()
     checked = 0
@@ -137,26 +137,32 @@ def test_frame_maps_take_unloaded_rows_without_the_full_model(robot, qs):
             checked += 1
 
 
-def test_jacobian_maps_take_untwisted_rows_in_closed_form(robot, qs):
-    """A cold map of the tip, J and the VMIs: the untwisted unloaded rows in closed form
-    (J and the indices within 1e-8 relative, the tip within 1e-10 m of ``robot.kinematics``),
-    the twisted ones bit for bit."""
+def test_jacobian_maps_take_unloaded_rows_without_the_full_model(robot, qs):
+    """A cold map of the tip, J and the VMIs: the untwisted unloaded rows in closed form and
+    the twisted ones from the reduced problem (J and the indices within 1e-8 relative, the
+    tip within 1e-10 m of ``robot.kinematics``), any other row bit for bit."""
     from ctrqp import manipulability as mp
     from ctrqp.derivatives import kinematics_at
     from ctrqp.mechanics.arcs import untwisted_poses
+    from ctrqp.mechanics.conjugate import MAX_PHASE_STEP
+    from ctrqp.mechanics.stages import MAX_ITER, TOLERANCE
+    from ctrqp.mechanics.unloaded import twisted_rows
 
     rho = np.array([0.0, 1.0, 0.0])
     out = cb.evaluate(robot, qs, None, ("tip", "J", "vmi", "oriented_vmi"),
                       directions={"oriented_vmi": rho}, engine="serial", progress=False)
-    closed = untwisted_poses(robot.tube_table, qs, np.ones(len(qs), bool))[0]
-    assert 0.25 * len(qs) < closed.sum() < 0.9 * len(qs)
+    tp, every = robot.tube_table, np.ones(len(qs), bool)
+    closed = untwisted_poses(tp, qs, every)[0]
+    reduced = twisted_rows(tp, qs, ~closed, robot.max_step, TOLERANCE, MAX_ITER, 20,
+                           MAX_PHASE_STEP, 8, True)[0]
+    assert 0.25 * len(qs) < closed.sum() < 0.9 * len(qs) and reduced.sum() > 10
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ctrqp.CtrqpWarning)
         for i, q in enumerate(qs):
             kin = kinematics_at(_cold(robot, q))
             values = {"vmi": mp.vmi(kin.Jp).value,
                       "oriented_vmi": mp.oriented_vmi(kin.Jp, rho).value}
-            if not closed[i]:
+            if not (closed[i] or reduced[i]):
                 assert np.array_equal(out["J"][i], kin.J)
                 assert all(out[k][i] == v for k, v in values.items())
                 continue

@@ -12,7 +12,7 @@ import pytest
 from ctrqp.mechanics import core, torsion
 from ctrqp.mechanics.conjugate import MAX_PHASE_STEP, jacobi_count
 from ctrqp.mechanics.stages import MAX_ITER, TOLERANCE
-from ctrqp.mechanics.unloaded import reduced_count, twisted_poses
+from ctrqp.mechanics.unloaded import reduced_count, twisted_rows
 from ctrqp.robot import preset
 
 
@@ -39,7 +39,7 @@ def test_reduced_test_counts_as_the_full_test(name, count):
         uz, ok = torsion.solve(tp, q, robot.max_step, TOLERANCE, MAX_ITER, 20)
         if not ok:
             continue
-        nodes = torsion.integrate(tp, q, uz, robot.max_step, True)[2]
+        nodes = torsion.integrate(tp, q, uz, robot.max_step, True, False)[2]
         conjugate, negative = reduced_count(tp, q, nodes, MAX_PHASE_STEP)
         full = jacobi_count(tp, q, w, np.r_[uz, 0.0, 0.0], robot.max_step, 0, MAX_PHASE_STEP)
         assert conjugate >= 0
@@ -56,35 +56,40 @@ def test_recording_leaves_the_residual_as_it_is(robot):
     q = _twisted_rows(robot, 1, 5)[0]
     uz = np.array([0.4, -0.9, 1.7])
     b, B = torsion.residual(tp, q, uz, robot.max_step)
-    x, frame, nodes = torsion.integrate(tp, q, uz, robot.max_step, True)
+    x, frame, nodes = torsion.integrate(tp, q, uz, robot.max_step, True, False)
     n = robot.n
     assert np.allclose(x[n - 1:2 * n - 1, 0], b, rtol=0, atol=1e-14)
     assert np.allclose(x[n - 1:2 * n - 1, 1:], B, rtol=0, atol=1e-12)
-    assert frame.shape == (12,) and nodes.shape[1:] == (2, n, n)
+    assert frame.shape == (12, 1) and nodes.shape[1:] == (2, n, n)
     assert np.allclose(nodes[-1, 1], tp[:, 1, None] * B, rtol=0, atol=1e-16)
-    empty = torsion.integrate(tp, q, uz, robot.max_step, False)
+    empty = torsion.integrate(tp, q, uz, robot.max_step, False, False)
     assert empty[1].size == 0 and empty[2].size == 0
 
 
-@pytest.mark.parametrize("name", ["paper", "four_tube"])
-def test_twisted_poses_are_the_cold_solves(name):
-    """Stable rows within 1e-10 m and 1e-9 of ``robot.solve``; the untwisted and unstable
-    ones are left to the full model."""
+@pytest.mark.parametrize("name", ["paper", "two_tube", "four_tube"])
+def test_twisted_rows_are_the_cold_solves(name):
+    """Rows within 1e-10 m and 1e-9 of ``robot.solve`` (its stable search included), J and Jp
+    within 1e-8 relative of ``robot.kinematics``; untwisted rows are left to the closed form."""
     robot = preset(name)
     rng = np.random.default_rng(11)
     qs = np.array([robot.random_q(rng) for _ in range(150)])
     tp = robot.tube_table
     twisted = np.array([torsion.twisted(core.layout(tp, q)[3]) for q in qs])
-    done, tips, rotations, residuals = twisted_poses(tp, qs, twisted, robot.max_step,
-                                                     TOLERANCE, MAX_ITER, 20, MAX_PHASE_STEP, 8)
+    done, tips, rotations, J, Jp, residuals = twisted_rows(
+        tp, qs, twisted, robot.max_step, TOLERANCE, MAX_ITER, 20, MAX_PHASE_STEP, 8, True)
+    frames = twisted_rows(tp, qs, twisted, robot.max_step, TOLERANCE, MAX_ITER, 20,
+                          MAX_PHASE_STEP, 8, False)
+    assert np.array_equal(frames[0], done) and frames[3].size == 0
+    assert np.allclose(frames[1], tips, rtol=0, atol=1e-14)
     assert not np.any(done & ~twisted) and done.sum() >= 0.8 * twisted.sum()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for i in np.flatnonzero(twisted):
-            shape = robot.solve(qs[i], check_stability=False)
-            if not done[i]:
-                continue
+        for i in np.flatnonzero(done):
+            kin = robot.kinematics(qs[i])
+            shape = kin.shape
             assert shape.stable
             assert np.max(np.abs(tips[i] - shape.tip_position)) <= 1e-10
             assert np.max(np.abs(rotations[i] - shape.rotations[-1])) <= 1e-9
             assert residuals[i] <= TOLERANCE
+            assert np.max(np.abs(J[i] - kin.J)) <= 1e-8 * np.max(np.abs(kin.J))
+            assert np.max(np.abs(Jp[i] - kin.Jp)) <= 1e-8 * np.max(np.abs(kin.Jp))

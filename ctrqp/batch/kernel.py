@@ -11,20 +11,19 @@ no convergence, unstable equilibria) row by row through
 :func:`ctrqp.derivatives.kinematics_at` and :mod:`ctrqp.manipulability` (through
 :data:`~ctrqp.batch.quantities.QUANTITIES`).
 
-A cold map of the tip frame alone (quantities ``tip`` and ``rotation`` only) takes its unloaded
-rows without the full model: those that nothing twists (no two curved sections overlap) in
-closed form (:func:`ctrqp.mechanics.arcs.untwisted_poses`: circular arcs, no integration;
-residual 0: that equilibrium is unique and stable), the twisted ones from the problem reduced
-to torsion (:func:`ctrqp.mechanics.unloaded.twisted_poses`: its Newton, one integration that
-carries the frame, and its Jacobi test, which has the full test's index); rows that the
-reduced problem does not solve or finds no stable equilibrium for go on to the full model. A
-cold map of quantities of :data:`ARC_QUANTITIES` (the tip frame, ``J`` and the VMIs) takes
-the untwisted unloaded rows in closed form with their Jacobian
-(:func:`ctrqp.mechanics.arcs.untwisted_jacobians`). Those rows agree with the cold solve to
-its integration error or its tolerance, not bit for bit: on random samples of the paper
-robot the closed-form tips within 1.9e-11 m and frames within 2.8e-10, the reduced ones
-within 1.0e-12 m and 1.5e-11, the closed-form ``J`` within 5.4e-11 relative (2.1e-9 on the
-two-tube robot); tested to 1e-10 m, 1e-9 and 1e-8.
+A cold map of quantities of :data:`ARC_QUANTITIES` alone (the tip frame, ``J`` and the VMIs)
+takes its unloaded rows without the full model: those that nothing twists (no two curved
+sections overlap) in closed form (:mod:`ctrqp.mechanics.arcs`: circular arcs, no
+integration, residual 0: that equilibrium is unique and stable; ``J`` the derivative of the
+chain), the twisted ones from the problem reduced to torsion
+(:func:`ctrqp.mechanics.unloaded.twisted_rows`: its Newton, one integration that carries the
+frame -- and its columns along ``q`` for ``J`` --, and its Jacobi test, which has the full
+test's index); rows that the reduced problem does not solve or finds no stable equilibrium
+for go on to the full model. Those rows agree with the cold solve to its integration error
+or its tolerance, not bit for bit: on random samples of the paper robot the closed-form tips
+within 1.9e-11 m and frames within 2.8e-10, the reduced ones within 1.0e-12 m and 1.5e-11,
+``J`` within 5.4e-11 relative (2.1e-9 on the two-tube robot); tested to 1e-10 m, 1e-9 and
+1e-8.
 
 Starts (``start``):
 
@@ -61,7 +60,7 @@ from ctrqp.mechanics.shape import Shape
 from ctrqp.mechanics.shooting import solve_shape, stable_search
 from ctrqp.mechanics.stages import MAX_ITER, TOLERANCE, unknown_scale
 from ctrqp.mechanics.sweep import cold_shapes, warm_shapes
-from ctrqp.mechanics.unloaded import twisted_poses
+from ctrqp.mechanics.unloaded import twisted_rows
 
 __all__ = ["ROW_SECONDS", "STARTS", "evaluate_chunk", "same_equilibrium"]
 
@@ -80,7 +79,7 @@ FRAME_ONLY = frozenset({"tip", "rotation"})
 """Quantities for which a cold map takes every unloaded row without the full model."""
 
 ARC_QUANTITIES = FRAME_ONLY | {"J", "vmi", "oriented_vmi"}
-"""Quantities for which a cold map takes the untwisted unloaded rows in closed form."""
+"""Quantities for which a cold map takes the unloaded rows without the full model."""
 
 SAME = 1e-6
 """Two equilibria are the same when their scaled unknowns differ by at most this (1/m)."""
@@ -164,25 +163,26 @@ def _without_model(robot, qs, unloaded, out, names, start, directions) -> np.nda
     if start != "cold" or not ARC_QUANTITIES.issuperset(names) or not np.any(unloaded):
         return np.zeros(len(qs), dtype=bool)
     tp = robot.tube_table
-    residuals = np.zeros(len(qs))
-    failed = np.zeros(len(qs), dtype=bool)
-    if not FRAME_ONLY.issuperset(names):
+    jacobian = not FRAME_ONLY.issuperset(names)
+    if jacobian:
         closed, tips, rotations, J, Jp = untwisted_jacobians(tp, qs, unloaded)
-        for i in np.flatnonzero(closed):
-            kin = SimpleNamespace(J=J[i], Jp=Jp[i])
-            for name in set(names) - FRAME_ONLY:
-                try:
-                    out[name][i] = QUANTITIES[name].compute(None, kin, directions.get(name))
-                except CtrqpError:
-                    failed[i] = True
     else:
         closed, tips, rotations = untwisted_poses(tp, qs, unloaded)
-        rest = unloaded & ~closed
-        reduced, t2, r2, res2 = twisted_poses(tp, qs, rest, robot.max_step, TOLERANCE, MAX_ITER,
-                                               20, MAX_PHASE_STEP, 8)
-        tips[reduced], rotations[reduced], residuals[reduced] = t2[reduced], r2[reduced], \
-            res2[reduced]
-        closed = closed | reduced
+    reduced, t2, r2, J2, Jp2, res2 = twisted_rows(tp, qs, unloaded & ~closed, robot.max_step,
+                                                  TOLERANCE, MAX_ITER, 20, MAX_PHASE_STEP, 8,
+                                                  jacobian)
+    tips[reduced], rotations[reduced] = t2[reduced], r2[reduced]
+    residuals = np.where(reduced, res2, 0.0)
+    closed = closed | reduced
+    failed = np.zeros(len(qs), dtype=bool)
+    for i in np.flatnonzero(closed) if jacobian else ():
+        kin = SimpleNamespace(J=J2[i], Jp=Jp2[i]) if reduced[i] else SimpleNamespace(J=J[i],
+                                                                                  Jp=Jp[i])
+        for name in set(names) - FRAME_ONLY:
+            try:
+                out[name][i] = QUANTITIES[name].compute(None, kin, directions.get(name))
+            except CtrqpError:
+                failed[i] = True
     for name, values in (("tip", tips), ("rotation", rotations)):
         if name in out:
             out[name][closed] = values[closed]

@@ -9,6 +9,7 @@ blocks ``y`` (all jets), for ``n`` tubes::
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from ctrqp.mechanics.jets import FASTMATH
@@ -30,3 +31,42 @@ def state_size(n):
 def length_row(n):
     """Row of the segment-length jet, after the ``3n + 8`` input rows."""
     return 3 * n + 8
+
+
+@njit(cache=True)
+def dot_rows(Y, ca, i, Yb, cb, j):
+    """Row ``i`` of ``R_a`` times row ``j`` of ``R_b`` (rotations row-major in rows 0..8 of
+    column ``ca`` of ``Y`` and ``cb`` of ``Yb``)."""
+    return (Y[3 * i, ca] * Yb[3 * j, cb] + Y[3 * i + 1, ca] * Yb[3 * j + 1, cb]
+            + Y[3 * i + 2, ca] * Yb[3 * j + 2, cb])
+
+
+@njit(cache=True)
+def omega(Y, ca, Yb, cb):
+    """``vee(skew(R_a R_b^T))`` (a 3-tuple) with ``R_a`` from column ``ca`` of ``Y`` and
+    ``R_b`` from column ``cb`` of ``Yb``."""
+    return (0.5 * (dot_rows(Y, ca, 2, Yb, cb, 1) - dot_rows(Y, ca, 1, Yb, cb, 2)),
+            0.5 * (dot_rows(Y, ca, 0, Yb, cb, 2) - dot_rows(Y, ca, 2, Yb, cb, 0)),
+            0.5 * (dot_rows(Y, ca, 1, Yb, cb, 0) - dot_rows(Y, ca, 0, Yb, cb, 1)))
+
+
+@njit(cache=True)
+def first_order_twists(Y0, Yd):
+    """Spatial twists ``[v, omega]`` (6 x K) and position derivatives (3 x K) of the first
+    derivatives ``Yd`` (NS x K) of a state ``Y0`` (NS,): ``omega = (R_k R^T)^vee``,
+    ``v = p_k - omega x p``."""
+    K = Yd.shape[1]
+    Y0c = np.empty((Y0.shape[0], 1))
+    Y0c[:, 0] = Y0
+    T = np.empty((6, K))
+    P = np.empty((3, K))
+    p = Y0[9:12]
+    for k in range(K):
+        om = omega(Yd, k, Y0c, 0)
+        for i in range(3):
+            P[i, k] = Yd[9 + i, k]
+            T[3 + i, k] = om[i]
+        T[0, k] = Yd[9, k] - (om[1] * p[2] - om[2] * p[1])
+        T[1, k] = Yd[10, k] - (om[2] * p[0] - om[0] * p[2])
+        T[2, k] = Yd[11, k] - (om[0] * p[1] - om[1] * p[0])
+    return T, P

@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ctrqp.mechanics import core
+from ctrqp.mechanics import core, reduced_frame
 from ctrqp.mechanics.jets import FASTMATH
 
 __all__ = ["SWEEP", "SWEEP_HALVINGS", "SWEEP_ITER", "integrate", "predict", "residual", "solve",
@@ -113,36 +113,6 @@ def _rhs(co, x, out, wk):
             out[2 * n - 1, k] = co[2, 0] * x[n - 1, k]
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def _frame_rhs(length, ux, uy, uz, F, out):
-    """``out = length (R u^, R e3)`` of the frame ``F = [R (row-major), p]`` under the body
-    curvature ``(ux, uy, uz)`` (eq. ode_kinematics)."""
-    for r in range(3):
-        a0, a1, a2 = F[3 * r], F[3 * r + 1], F[3 * r + 2]
-        out[3 * r] = length * (a1 * uz - a2 * uy)
-        out[3 * r + 1] = length * (a2 * ux - a0 * uz)
-        out[3 * r + 2] = length * (a0 * uy - a1 * ux)
-        out[9 + r] = length * a2
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def _record(tp, present, x, nodes, j):
-    """Write the Jacobi frame of node ``j`` into ``nodes`` (``N x 2 x n x n``: ``X`` the
-    variations of the twist angles ``psi_i``, ``P = G J_i`` times those of ``u_iz``, by column
-    ``d/du_z(0)``); angles of tubes not ``present`` stay frozen at their last value."""
-    n = tp.shape[0]
-    for k in range(n):
-        d1 = x[2 * n - 1, 1 + k]
-        nodes[j, 0, 0, k] = d1
-        for i in range(1, n):
-            if present[i] or j == 0:
-                nodes[j, 0, i, k] = x[i - 1, 1 + k] + d1
-            else:
-                nodes[j, 0, i, k] = nodes[j - 1, 0, i, k]
-        for i in range(n):
-            nodes[j, 1, i, k] = tp[i, 1] * x[n - 1 + i, 1 + k]
-
-
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def _combine(y, k, h, weights, count, out):
     """``out = y + h sum_{m < count} weights[m] k[m]`` (a stage or the step of the tableau;
@@ -156,70 +126,56 @@ def _combine(y, k, h, weights, count, out):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _initial(tp, q, uz, record):
-    """The reduced states at the base (rows of :func:`_rhs`; ``psi_1`` with ``record``) and
-    the frame ``[R (row-major), p]`` (12 x 1; empty without ``record``)."""
-    n = tp.shape[0]
-    x = np.zeros((2 * n if record else 2 * n - 1, 1 + n))
-    for i in range(n):
-        x[n - 1 + i, 0] = uz[i]
-        x[n - 1 + i, 1 + i] = 1.0
-    for i in range(1, n):  # theta_i(0) = alpha_i - alpha_1 - (beta_i u_iz(0) - beta_1 u_1z(0))
-        x[i - 1, 0] = q[2 * i] - q[0] - q[2 * i + 1] * uz[i] + q[1] * uz[0]
-        x[i - 1, 1] = q[1]
-        x[i - 1, 1 + i] = -q[2 * i + 1]
-    F = np.zeros((12 if record else 0, 1))
-    if record:  # psi_1(0) = alpha_1 - beta_1 u_1z(0), R(0) = R_z(psi_1(0)), p(0) = 0
-        x[2 * n - 1, 0] = q[0] - q[1] * uz[0]
-        x[2 * n - 1, 1] = -q[1]
-        c, s = math.cos(x[2 * n - 1, 0]), math.sin(x[2 * n - 1, 0])
-        F[0, 0], F[1, 0], F[3, 0], F[4, 0], F[8, 0] = c, -s, s, c, 1.0
-    return x, F
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def integrate(tp, q, uz, max_step, record):
+def integrate(tp, q, uz, max_step, record, jacobian):
     """The reduced problem from ``u_z(0) = uz`` on the full model's grid and tableau:
     ``(x, frame, nodes)``, ``x`` the states at the tip (rows of :func:`_rhs`, columns value
-    and ``d/du_z(0)``). With ``record``, also ``psi_1``, the tip ``frame = [R (row-major),
-    p]`` (value only) and the Jacobi frames at the base and every step (:func:`_record`);
-    else those are empty."""
+    and ``d/du_z(0)``, with ``jacobian`` then ``d/dq``). With ``record``, also ``psi_1``, the
+    tip ``frame = [R (row-major), p]`` (12 x the columns) and the Jacobi frames at the base
+    and every step (:func:`~ctrqp.mechanics.reduced_frame.record_nodes`); else those are empty
+    (see :mod:`ctrqp.mechanics.reduced_frame`). The frame has the columns of ``x`` with
+    ``jacobian``, else its value only; ``jacobian`` needs ``record`` and segments of
+    positive length."""
     n = tp.shape[0]
     A, bw = core.TABLEAU
     stages = bw.shape[1]
-    _, _, present, curved, nominal = core.layout(tp, q)
-    x, F = _initial(tp, q, uz, record)
+    s_dep, e_dep, present, curved, nominal = core.layout(tp, q)
+    x, F = reduced_frame.initial(tp, q, uz, record, jacobian)
     total = 1
     for g in range(nominal.shape[0] if record else 0):
         total += core.steps_of(tp, nominal, curved, g, max_step)
     nodes = np.zeros((total if record else 0, 2, n, n))
     if record:
-        _record(tp, present[0], x, nodes, 0)
+        reduced_frame.record_nodes(tp, present[0], x, nodes, 0)
     kk = np.zeros((stages, x.shape[0], x.shape[1]))
     xt = np.empty(x.shape)
-    kf = np.zeros((stages, F.shape[0], 1))
+    kf = np.zeros((stages, F.shape[0], F.shape[1]))
     Ft = np.empty(F.shape)
-    wk = np.zeros((4, 1 + n))
+    wk = np.zeros((4, x.shape[1]))
     co = np.zeros((3, n))
+    dl = np.zeros(x.shape[1])
     j = 1
     for g in range(nominal.shape[0]):
         nsteps = core.steps_of(tp, nominal, curved, g, max_step)
         h = 1.0 / nsteps
         _coefficients(tp, present, curved, g, nominal[g], co)
+        if jacobian:
+            reduced_frame.length_columns(n, s_dep[g], e_dep[g], nominal[g], dl)
         for _ in range(nsteps):
             for st in range(stages):
                 _combine(x, kk, h, A[st], st, xt)
                 _rhs(co, xt, kk[st], wk)
                 if record:
                     _combine(F, kf, h, A[st], st, Ft)
-                    _frame_rhs(nominal[g], wk[0, 0], wk[1, 0], xt[n - 1, 0], Ft[:, 0],
-                               kf[st, :, 0])
+                    reduced_frame.frame_rhs(nominal[g], wk, xt[n - 1], Ft, kf[st])
+                if jacobian:
+                    reduced_frame.add_length_terms(dl, kk[st])
+                    reduced_frame.add_length_terms(dl, kf[st])
             _combine(x, kk, h, bw[0], stages, x)
             if record:
                 _combine(F, kf, h, bw[0], stages, F)
-                _record(tp, present[g], x, nodes, j)
+                reduced_frame.record_nodes(tp, present[g], x, nodes, j)
                 j += 1
-    return x, F[:, 0].copy(), nodes
+    return x, F, nodes
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -227,7 +183,7 @@ def residual(tp, q, uz, max_step):
     """``(b, B)``: the torsion at the tube ends ``b_i = u_iz(s_e,i)`` of the reduced problem
     from ``u_z(0) = uz`` and ``B = d b / d u_z(0)``, on the full model's grid and tableau."""
     n = tp.shape[0]
-    x, _, _ = integrate(tp, q, uz, max_step, False)
+    x, _, _ = integrate(tp, q, uz, max_step, False, False)
     return x[n - 1:2 * n - 1, 0].copy(), x[n - 1:2 * n - 1, 1:].copy()
 
 

@@ -34,10 +34,11 @@ import math
 import numpy as np
 from numba import njit
 
-from ctrqp.mechanics import torsion
+from ctrqp.mechanics import core, torsion
 from ctrqp.mechanics.conjugate import eigen_angles, phase_steps, scales, wavenumber
+from ctrqp.mechanics.state import first_order_twists
 
-__all__ = ["reduced_count", "stable_sweep", "twisted_poses"]
+__all__ = ["reduced_count", "stable_sweep", "twisted_rows"]
 
 
 @njit(cache=True)
@@ -67,9 +68,10 @@ def reduced_count(tp, q, nodes, max_phase_step):
 
 
 @njit(cache=True)
-def _stable(tp, q, uz, max_step, max_phase_step):
-    """``(stable by the reduced test, x, frame)`` of the reduced solution ``uz``."""
-    x, F, nodes = torsion.integrate(tp, q, uz, max_step, True)
+def _stable(tp, q, uz, max_step, max_phase_step, jacobian):
+    """``(stable by the reduced test, x, frame)`` of the reduced solution ``uz`` (with
+    ``jacobian``, the columns along ``q`` too)."""
+    x, F, nodes = torsion.integrate(tp, q, uz, max_step, True, jacobian)
     try:
         conjugate, negative = reduced_count(tp, q, nodes, max_phase_step)
     except Exception:  # a LAPACK failure on a degenerate frame
@@ -78,11 +80,13 @@ def _stable(tp, q, uz, max_step, max_phase_step):
 
 
 @njit(cache=True)
-def stable_sweep(tp, q, uz, max_step, tol, max_iter, max_halvings, max_phase_step):
+def stable_sweep(tp, q, uz, max_step, tol, max_iter, max_halvings, max_phase_step,
+                 jacobian=False):
     """Stage 8 of a cold unloaded solve in the reduced problem: Newton (``max_iter``
     iterations, ``max_halvings`` halvings) from the starts ``u_1z(0) + du`` of
     :data:`~ctrqp.mechanics.torsion.SWEEP` around the unstable solution ``uz``; ``(u_z(0),
-    found, x, frame)`` of the first the reduced test finds stable (``found`` false: none)."""
+    found, x, frame)`` of the first the reduced test finds stable (``found`` false: none;
+    ``jacobian``: see :func:`_stable`)."""
     for du in torsion.SWEEP:
         start = uz.copy()
         start[0] += du
@@ -91,48 +95,66 @@ def stable_sweep(tp, q, uz, max_step, tol, max_iter, max_halvings, max_phase_ste
         except Exception:  # a singular B in numba's LAPACK call
             continue
         if ok:
-            stable, x, F = _stable(tp, q, u, max_step, max_phase_step)
+            stable, x, F = _stable(tp, q, u, max_step, max_phase_step, jacobian)
             if stable:
                 return u, True, x, F
-    x, F, _ = torsion.integrate(tp, q, uz, max_step, False)
+    x, F, _ = torsion.integrate(tp, q, uz, max_step, False, False)
     return uz, False, x, F
 
 
 @njit(cache=True)
-def twisted_poses(tp, qs, todo, max_step, tol, max_iter, max_halvings, max_phase_step,
-                  sweep_halvings):
-    """Tip frames of the twisted unloaded rows ``todo`` of ``qs`` whose reduced solution
-    (:func:`ctrqp.mechanics.torsion.solve`, ``max_iter`` iterations, ``max_halvings``
-    halvings) the reduced test finds stable, or, where it is unstable, whose
-    :func:`stable_sweep` (``sweep_halvings`` halvings) finds a stable one -- as a cold solve
-    does: ``(done, tips (m x 3), rotations (m x 3 x 3), residuals)``, ``done`` the rows
-    computed (the others -- untwisted, not solved, no stable reduced solution found or an
-    untrusted count -- are left zero, for the full model)."""
+def _jacobian(n, x, F):
+    """``(J, Jp)``: the spatial Jacobian (eq. lemma) and ``dp/dq`` of the tip from the columns
+    of a converged pass, with ``d u_z(0) / dq = -B^-1 db/dq`` (the conditions stay met)."""
+    B = np.ascontiguousarray(x[n - 1:2 * n - 1, 1:1 + n])
+    Bq = np.ascontiguousarray(x[n - 1:2 * n - 1, 1 + n:])
+    dF = F[:, 1 + n:] + np.ascontiguousarray(F[:, 1:1 + n]) @ -np.linalg.solve(B, Bq)
+    return first_order_twists(F[:, 0].copy(), dF)
+
+
+@njit(cache=True)
+def twisted_rows(tp, qs, todo, max_step, tol, max_iter, max_halvings, max_phase_step,
+                 sweep_halvings, jacobian):
+    """Tip frames (with ``jacobian`` also ``J`` and ``Jp``) of the twisted unloaded rows
+    ``todo`` of ``qs`` whose reduced solution (:func:`ctrqp.mechanics.torsion.solve`,
+    ``max_iter`` iterations, ``max_halvings`` halvings) the reduced test finds stable, or,
+    where it is unstable, whose :func:`stable_sweep` (``sweep_halvings`` halvings) finds a
+    stable one -- as a cold solve does: ``(done, tips (m x 3), rotations (m x 3 x 3), J (m x
+    6 x 2n), Jp (m x 3 x 2n), residuals)``, ``done`` the rows computed (the others --
+    untwisted, not solved, no stable reduced solution found, an untrusted count, with
+    ``jacobian`` a segment of zero length -- are left zero, for the full model)."""
     m, n = qs.shape[0], tp.shape[0]
     done = np.zeros(m, np.bool_)
     tips = np.zeros((m, 3))
     rotations = np.zeros((m, 3, 3))
+    J = np.zeros((m if jacobian else 0, 6, 2 * n))
+    Jp = np.zeros((m if jacobian else 0, 3, 2 * n))
     residuals = np.zeros(m)
     for row in range(m):
         q = qs[row]
-        if not todo[row]:
+        if not todo[row] or (jacobian and np.min(core.layout(tp, q)[4]) <= 0.0):
             continue
         uz, ok = torsion.solve(tp, q, max_step, tol, max_iter, max_halvings)
         if not ok:
             continue
-        stable, x, F = _stable(tp, q, uz, max_step, max_phase_step)
+        stable, x, F = _stable(tp, q, uz, max_step, max_phase_step, jacobian)
         if not stable:
             uz, stable, x, F = stable_sweep(tp, q, uz, max_step, tol, max_iter,
-                                            sweep_halvings, max_phase_step)
+                                            sweep_halvings, max_phase_step, jacobian)
         if not stable:
             continue
+        if jacobian:
+            try:
+                J[row], Jp[row] = _jacobian(n, x, F)
+            except Exception:  # a singular B
+                continue
         res = 0.0
         for i in range(n):
             res = max(res, abs(x[n - 1 + i, 0]))
         for r in range(3):
-            tips[row, r] = F[9 + r]
+            tips[row, r] = F[9 + r, 0]
             for c in range(3):
-                rotations[row, r, c] = F[3 * r + c]
+                rotations[row, r, c] = F[3 * r + c, 0]
         residuals[row] = res
         done[row] = True
-    return done, tips, rotations, residuals
+    return done, tips, rotations, J, Jp, residuals

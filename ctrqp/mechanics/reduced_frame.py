@@ -1,0 +1,123 @@
+"""What the reduced problem's integration (:func:`ctrqp.mechanics.torsion.integrate`) carries
+besides the torsion: the twist angle ``psi_1`` of tube 1, the backbone frame ``[R
+(row-major), p]`` (eq. ode_kinematics: ``R' = R u^``, ``p' = R e3`` with ``u = [u_1xy,
+u_1z]``), the Jacobi frames of the reduced test at the grid nodes, and columns along the
+joints ``q``.
+
+Columns ``[value, d/du_z(0) (n), d/dq (2n)]``: the base conditions give the seeds
+(``theta_i(0) = alpha_i - alpha_1 - beta_i u_iz(0) + beta_1 u_1z(0)``, ``psi_1(0) = alpha_1 -
+beta_1 u_1z(0)``, ``R(0) = R_z(psi_1(0))``); on a segment of length ``l`` the right-hand side
+is ``l f(x)``, so a ``beta`` that moves the segment's end (start) adds ``+f`` (``-f``) to its
+column, as the full model's length jets do (:func:`ctrqp.mechanics.core.moving_length`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ctrqp.mechanics.jets import FASTMATH
+
+__all__ = ["add_length_terms", "frame_rhs", "initial", "length_columns", "record_nodes"]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def initial(tp, q, uz, record, jacobian):
+    """The reduced states at the base (rows ``[theta_2..theta_n, u_1z..u_nz]``, ``psi_1``
+    with ``record``) and the frame (12 rows, its value only without ``jacobian``; none
+    without ``record``), by column."""
+    n = tp.shape[0]
+    nc = 1 + n + (2 * n if jacobian else 0)
+    x = np.zeros((2 * n if record else 2 * n - 1, nc))
+    for i in range(n):
+        x[n - 1 + i, 0] = uz[i]
+        x[n - 1 + i, 1 + i] = 1.0
+    for i in range(1, n):
+        x[i - 1, 0] = q[2 * i] - q[0] - q[2 * i + 1] * uz[i] + q[1] * uz[0]
+        x[i - 1, 1] = q[1]
+        x[i - 1, 1 + i] = -q[2 * i + 1]
+        if jacobian:
+            a = 1 + n
+            x[i - 1, a + 2 * i] = 1.0
+            x[i - 1, a] = -1.0
+            x[i - 1, a + 2 * i + 1] = -uz[i]
+            x[i - 1, a + 1] = uz[0]
+    F = np.zeros((12 if record else 0, nc if jacobian else 1))
+    if record:
+        psi = q[0] - q[1] * uz[0]
+        x[2 * n - 1, 0] = psi
+        x[2 * n - 1, 1] = -q[1]
+        if jacobian:
+            x[2 * n - 1, 1 + n] = 1.0
+            x[2 * n - 1, 2 + n] = -uz[0]
+        c, s = math.cos(psi), math.sin(psi)
+        F[0, 0], F[1, 0], F[3, 0], F[4, 0], F[8, 0] = c, -s, s, c, 1.0
+        for k in range(1, F.shape[1]):  # d R_z(psi) = [[-s, -c], [c, -s]] d psi
+            d = x[2 * n - 1, k]
+            F[0, k], F[1, k], F[3, k], F[4, k] = -s * d, -c * d, c * d, -s * d
+    return x, F
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def frame_rhs(length, wk, uz, F, out):
+    """``out = length (R u^, R e3)`` of the frame ``F`` and its columns; the bending ``u_x,
+    u_y`` of each column in ``wk[0], wk[1]`` (:func:`ctrqp.mechanics.torsion.integrate`'s
+    scratch), the torsion ``u_1z`` in ``uz``."""
+    for k in range(F.shape[1]):
+        dx, dy, dz = wk[0, k], wk[1, k], uz[k]
+        for r in range(3):
+            a0, a1, a2 = F[3 * r, k], F[3 * r + 1, k], F[3 * r + 2, k]
+            if k == 0:
+                v0 = a1 * dz - a2 * dy
+                v1 = a2 * dx - a0 * dz
+                v2 = a0 * dy - a1 * dx
+            else:  # d(a x u) = da x u + a x du
+                b0, b1, b2 = F[3 * r, 0], F[3 * r + 1, 0], F[3 * r + 2, 0]
+                ux, uy, u1z = wk[0, 0], wk[1, 0], uz[0]
+                v0 = a1 * u1z - a2 * uy + b1 * dz - b2 * dy
+                v1 = a2 * ux - a0 * u1z + b2 * dx - b0 * dz
+                v2 = a0 * uy - a1 * ux + b0 * dy - b1 * dx
+            out[3 * r, k] = length * v0
+            out[3 * r + 1, k] = length * v1
+            out[3 * r + 2, k] = length * v2
+            out[9 + r, k] = length * a2
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def length_columns(n, s_dep, e_dep, length, dl):
+    """``dl[c] = (d l / d q_c) / l`` for the columns ``c`` of the joints of a segment of
+    length ``l`` whose start (end) the ``beta`` of tube ``s_dep`` (``e_dep``) moves."""
+    dl[:] = 0.0
+    if e_dep >= 0:
+        dl[1 + n + 2 * e_dep + 1] += 1.0 / length
+    if s_dep >= 0:
+        dl[1 + n + 2 * s_dep + 1] -= 1.0 / length
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def add_length_terms(dl, out):
+    """``out[:, c] += dl[c] out[:, 0]``: the moving segment length of the columns ``c``."""
+    for c in range(dl.shape[0]):
+        if dl[c] != 0.0:
+            for r in range(out.shape[0]):
+                out[r, c] += dl[c] * out[r, 0]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def record_nodes(tp, present, x, nodes, j):
+    """Write the Jacobi frame of node ``j`` into ``nodes`` (``N x 2 x n x n``: ``X`` the
+    variations of the twist angles ``psi_i``, ``P = G J_i`` times those of ``u_iz``, by column
+    ``d/du_z(0)``); angles of tubes not ``present`` stay frozen at their last value."""
+    n = tp.shape[0]
+    for k in range(n):
+        d1 = x[2 * n - 1, 1 + k]
+        nodes[j, 0, 0, k] = d1
+        for i in range(1, n):
+            if present[i] or j == 0:
+                nodes[j, 0, i, k] = x[i - 1, 1 + k] + d1
+            else:
+                nodes[j, 0, i, k] = nodes[j - 1, 0, i, k]
+        for i in range(n):
+            nodes[j, 1, i, k] = tp[i, 1] * x[n - 1 + i, 1 + k]
