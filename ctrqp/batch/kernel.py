@@ -62,12 +62,17 @@ from ctrqp.mechanics.stages import MAX_ITER, TOLERANCE, unknown_scale
 from ctrqp.mechanics.sweep import cold_shapes, warm_shapes
 from ctrqp.mechanics.unloaded import twisted_rows
 
-__all__ = ["ROW_SECONDS", "STARTS", "evaluate_chunk", "same_equilibrium"]
+__all__ = ["ARC_ROW_SECONDS", "ROW_SECONDS", "STARTS", "evaluate_chunk", "row_seconds",
+           "same_equilibrium"]
 
 ROW_SECONDS = {0: 7e-4, 1: 9e-4, 2: 1.5e-3}
-"""Seconds one row of this body costs on one core by derivative order (the paper robot, cold
-starts, random samples, measured on the shared 2-core machine): what the default chunk size
-is computed from."""
+"""Seconds one row of the full model costs on one core by derivative order (the paper robot,
+cold starts, random samples, measured on the shared 2-core machine): what the default chunk
+size is computed from (see :func:`row_seconds`)."""
+
+ARC_ROW_SECONDS = {0: 1e-4, 1: 1.5e-4}
+"""The same for a cold unloaded map of :data:`ARC_QUANTITIES` alone (``ctrqp bench map
+--parts rows``: 0.087 ms a row for the tip, 0.141 ms with J and the VMI)."""
 
 STARTS = ("cold", "warm")
 """The start policies of :func:`evaluate_chunk`."""
@@ -83,6 +88,15 @@ ARC_QUANTITIES = FRAME_ONLY | {"J", "vmi", "oriented_vmi"}
 
 SAME = 1e-6
 """Two equilibria are the same when their scaled unknowns differ by at most this (1/m)."""
+
+
+def row_seconds(quantities: Sequence[str], start: str) -> float:
+    """The estimated seconds of one row of a map of ``quantities`` (:data:`ROW_SECONDS`, or
+    :data:`ARC_ROW_SECONDS` where a cold map needs no full model for its unloaded rows)."""
+    order = order_needed(quantities)
+    if start == "cold" and ARC_QUANTITIES.issuperset(quantities):
+        return ARC_ROW_SECONDS[order]
+    return ROW_SECONDS[order]
 
 
 def same_equilibrium(robot, a: Shape, b: Shape) -> bool:

@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike
 
 from ctrqp.batch.engines import Job, LocalEngine, SerialEngine
 from ctrqp.batch.inputs import SEGMENT, ArrayRows, Grid, Samples, as_rows
-from ctrqp.batch.kernel import ROW_SECONDS, STARTS
+from ctrqp.batch.kernel import ROW_SECONDS, STARTS, row_seconds
 from ctrqp.batch.quantities import check_quantities, columns, order_needed
 from ctrqp.batch.sinks import FileSink, MemorySink
 from ctrqp.batch.status import STATUS_NAMES
@@ -61,16 +61,18 @@ def resolve_engine(engine) -> tuple[Any, bool]:
                      "'serial', 'dask', 'tcp://host:port', a distributed.Client)")
 
 
-def chunk_size(rows: int, workers: int, order: int, chunk: int | None = None) -> int:
-    """Rows per chunk: ``chunk`` or about :data:`CHUNK_SECONDS` of work (at least four chunks
-    per worker where the rows allow), rounded up to a multiple of :data:`SEGMENT` so that the
-    results do not depend on it."""
+def chunk_size(rows: int, workers: int, order: int, chunk: int | None = None, *,
+               seconds: float | None = None) -> int:
+    """Rows per chunk: ``chunk`` or about :data:`CHUNK_SECONDS` of work at ``seconds`` a row
+    (default :data:`~ctrqp.batch.kernel.ROW_SECONDS` of the derivative ``order``; at least four
+    chunks per worker where the rows allow), rounded up to a multiple of :data:`SEGMENT` so
+    that the results do not depend on it."""
     if chunk is not None:
         if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
             raise BatchError(f"chunk must be a positive number of rows, got {chunk!r}")
         size = chunk
     else:
-        size = max(1, int(CHUNK_SECONDS / ROW_SECONDS[order]))
+        size = max(1, int(CHUNK_SECONDS / (ROW_SECONDS[order] if seconds is None else seconds)))
         size = min(size, math.ceil(rows / (4 * workers)) if rows else size)
     return SEGMENT * max(1, math.ceil(size / SEGMENT))
 
@@ -108,7 +110,8 @@ def _run(robot: Robot, rows, job: Job, sink, engine, chunk: int | None, progress
     done = 0
     counts = np.zeros(len(STATUS_NAMES), dtype=np.int64)
     try:
-        size = chunk_size(rows.size, eng.workers, order_needed(job.quantities), chunk)
+        size = chunk_size(rows.size, eng.workers, order_needed(job.quantities), chunk,
+                          seconds=row_seconds(job.quantities, job.start))
         dashboard = getattr(eng, "dashboard", None)
         if dashboard and progress is not False:
             print(f"ctrqp: Dask dashboard at {dashboard}", file=sys.stderr)
