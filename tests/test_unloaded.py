@@ -9,6 +9,7 @@ import warnings
 import numpy as np
 import pytest
 
+from ctrqp.errors import ConfigurationError
 from ctrqp.mechanics import core, torsion
 from ctrqp.mechanics.conjugate import MAX_PHASE_STEP, jacobi_count
 from ctrqp.mechanics.stages import MAX_ITER, TOLERANCE
@@ -93,3 +94,31 @@ def test_twisted_rows_are_the_cold_solves(name):
             assert residuals[i] <= TOLERANCE
             assert np.max(np.abs(J[i] - kin.J)) <= 1e-8 * np.max(np.abs(kin.J))
             assert np.max(np.abs(Jp[i] - kin.Jp)) <= 1e-8 * np.max(np.abs(kin.Jp))
+
+
+def test_jacobian_maps_at_coincident_breakpoints():
+    """Tube 2's curved section starting where tube 3 ends (segments of zero or round-off
+    length): every row of a J map within 1e-8 relative of ``robot.kinematics`` (a twisted row
+    with a zero-length segment goes to the full model)."""
+    import ctrqp.batch as cb
+
+    robot = preset("paper")
+    tp = robot.tube_table
+    rng = np.random.default_rng(5)
+    qs = []
+    while len(qs) < 30:
+        q = robot.random_q(rng)
+        q[3] = q[5] + tp[2, 4] - tp[1, 3]  # beta_2 + l_s,2 = beta_3 + l_3
+        try:
+            robot.check_q(q, strict=True)
+        except ConfigurationError:
+            continue
+        qs.append(q)
+    qs = np.array(qs)
+    assert min(np.min(core.layout(tp, q)[4]) for q in qs) == 0.0
+    out = cb.evaluate(robot, qs, None, ("tip", "J"), engine="serial", progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for i, q in enumerate(qs):
+            kin = robot.kinematics(q)
+            assert np.max(np.abs(out["J"][i] - kin.J)) <= 1e-8 * np.max(np.abs(kin.J))

@@ -1,4 +1,5 @@
-"""The unloaded problem reduced to torsion: the start of a cold unloaded solve.
+"""The unloaded problem reduced to torsion: the start of a cold unloaded solve, and the
+unloaded rows of maps (:mod:`ctrqp.mechanics.unloaded`).
 
 With no tip wrench the internal moment vanishes everywhere at an equilibrium (``m(s) = 0``:
 nothing loads the robot), so the bending ``u_1xy`` is algebraic in the twist angles and
@@ -13,10 +14,11 @@ with ``n`` unknowns ``u_iz(0)`` and the conditions ``u_iz(s_e,i) = 0``. At a sol
 total torque ``sum G J_i u_iz`` vanishes along the robot and the full model's bending
 moment stays zero, so ``y_u(0) = [u_z(0), 0, 0]`` solves the full boundary problem too
 (to its discretisation, which is the same here: the same segments, steps and tableau
-:data:`~ctrqp.mechanics.core.TABLEAU`). :func:`predict` solves this small problem by damped
-Newton (``2n - 1`` states and ``n`` tangent columns in place of ``13 + 2n`` states with ``n + 2``
-columns): the full Newton of :mod:`ctrqp.mechanics.stages` then starts from its solution and
-usually accepts it without an iteration.
+:data:`~ctrqp.mechanics.core.TABLEAU`). :func:`solve` solves this small problem by damped
+Newton (:func:`predict`; ``2n - 1`` states and ``n`` tangent columns in place of ``13 + 2n``
+states with ``n + 2`` columns), from zero and then from the starts of a torsion sweep
+(:data:`SWEEP`): the full Newton of :mod:`ctrqp.mechanics.stages` then starts from its
+solution and usually accepts it without an iteration.
 
 Where no two curved sections overlap (:func:`twisted` is false) nothing twists: ``u_z = 0``,
 ``theta_i = alpha_i - alpha_1``, the start is ``y_u(0) = 0`` without an integration, and the
