@@ -37,7 +37,7 @@ def test_reduced_test_counts_as_the_full_test(name, count):
     tp, w = robot.tube_table, np.zeros(6)
     unstable = compared = 0
     for q in _twisted_rows(robot, count, 3):
-        uz, ok = torsion.solve(tp, q, robot.max_step, TOLERANCE, MAX_ITER, 20)
+        uz, ok = torsion.solve(tp, q, robot.max_step, TOLERANCE, MAX_ITER, 20)[:2]
         if not ok:
             continue
         nodes = torsion.integrate(tp, q, uz, robot.max_step, True, False)[2]

@@ -181,12 +181,19 @@ def integrate(tp, q, uz, max_step, record, jacobian):
 
 
 @njit(cache=True, fastmath=FASTMATH)
+def _evaluate(tp, q, uz, max_step, record, jacobian):
+    """``(b, B, x, frame, nodes)``: :func:`residual` with the arrays of :func:`integrate`."""
+    n = tp.shape[0]
+    x, F, nodes = integrate(tp, q, uz, max_step, record, jacobian)
+    return x[n - 1:2 * n - 1, 0].copy(), x[n - 1:2 * n - 1, 1:1 + n].copy(), x, F, nodes
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def residual(tp, q, uz, max_step):
     """``(b, B)``: the torsion at the tube ends ``b_i = u_iz(s_e,i)`` of the reduced problem
     from ``u_z(0) = uz`` and ``B = d b / d u_z(0)``, on the full model's grid and tableau."""
-    n = tp.shape[0]
-    x, _, _ = integrate(tp, q, uz, max_step, False, False)
-    return x[n - 1:2 * n - 1, 0].copy(), x[n - 1:2 * n - 1, 1:].copy()
+    b, B, _, _, _ = _evaluate(tp, q, uz, max_step, False, False)
+    return b, B
 
 
 SWEEP = (-2.0, 2.0, -4.0, 4.0, -6.0, 6.0, -8.0, 8.0, -10.0, 10.0)
@@ -203,57 +210,66 @@ SWEEP_HALVINGS = 8
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def predict(tp, q, uz0, max_step, tol, max_iter, max_halvings):
+def predict(tp, q, uz0, max_step, tol, max_iter, max_halvings, record_below=0.0,
+            jacobian=False):
     """Damped Newton on the reduced problem from ``u_z(0) = uz0`` (Armijo backtracking on
-    ``|b|^2``, as :func:`~ctrqp.mechanics.core.newton`): ``(u_z(0), converged)``."""
+    ``|b|^2``, as :func:`~ctrqp.mechanics.core.newton`): ``(u_z(0), converged, x, frame, nodes,
+    recorded)``, the arrays of :func:`integrate` at the last point accepted. A full step from
+    a residual below ``record_below`` (1/m; where the next point is likely the solution) is
+    integrated with ``record`` (and ``jacobian``), which changes no value: ``recorded`` says
+    whether the arrays returned carry them."""
     uz = uz0.copy()
-    b, B = residual(tp, q, uz, max_step)
+    b, B, x, F, nodes = _evaluate(tp, q, uz, max_step, False, False)
+    recorded = False
     sq = np.sum(b * b)
     for _ in range(max_iter):
         if not sq < np.inf:
-            return uz, False
+            return uz, False, x, F, nodes, False
         if np.max(np.abs(b)) <= tol:
-            return uz, True
+            return uz, True, x, F, nodes, recorded
         delta = np.linalg.solve(B, -b)
         t = 1.0
         accepted = False
         for _ in range(max_halvings + 1):
             trial = uz + t * delta
-            b2, B2 = residual(tp, q, trial, max_step)
+            rec = t == 1.0 and np.max(np.abs(b)) < record_below
+            b2, B2, x2, F2, nodes2 = _evaluate(tp, q, trial, max_step, rec, jacobian and rec)
             sq2 = np.sum(b2 * b2)
             if sq2 <= (1.0 - 1e-4 * t) * sq:
-                uz, b, B, sq = trial, b2, B2, sq2
+                uz, b, B, sq, x, F, nodes, recorded = trial, b2, B2, sq2, x2, F2, nodes2, rec
                 accepted = True
                 break
             t *= 0.5
         if not accepted:
-            return uz, False
-    return uz, bool(np.max(np.abs(b)) <= tol)
+            return uz, False, x, F, nodes, False
+    return uz, bool(np.max(np.abs(b)) <= tol), x, F, nodes, recorded
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def solve(tp, q, max_step, tol, max_iter, max_halvings):
-    """The reduced problem's solution ``(u_z(0), converged)``: Newton from zero
-    (:func:`predict`, ``max_iter`` iterations, ``max_halvings`` halvings), then from the
-    starts ``u_1z(0) = du`` of :data:`SWEEP` (:data:`SWEEP_ITER`, :data:`SWEEP_HALVINGS`) until
-    one converges -- deterministic."""
+def solve(tp, q, max_step, tol, max_iter, max_halvings, record_below=0.0, jacobian=False):
+    """The reduced problem's solution ``(u_z(0), converged, x, frame, nodes, recorded)``
+    (:func:`predict`): Newton from zero (``max_iter`` iterations, ``max_halvings`` halvings),
+    then from the starts ``u_1z(0) = du`` of :data:`SWEEP` (:data:`SWEEP_ITER`,
+    :data:`SWEEP_HALVINGS`) until one converges -- deterministic."""
     n = tp.shape[0]
     uz0 = np.zeros(n)
     try:
-        uz, ok = predict(tp, q, uz0, max_step, tol, max_iter, max_halvings)
+        out = predict(tp, q, uz0, max_step, tol, max_iter, max_halvings, record_below, jacobian)
     except Exception:  # a singular B in numba's LAPACK call
-        ok = False
+        x, F, nodes = integrate(tp, q, uz0, max_step, False, False)
+        out = (uz0.copy(), False, x, F, nodes, False)
     for du in SWEEP:
-        if ok:
+        if out[1]:
             break
         uz0[0] = du
         try:
-            uz, ok = predict(tp, q, uz0, max_step, tol, SWEEP_ITER, SWEEP_HALVINGS)
+            out = predict(tp, q, uz0, max_step, tol, SWEEP_ITER, SWEEP_HALVINGS, record_below,
+                          jacobian)
         except Exception:
-            ok = False
-    if not ok:
-        uz = np.zeros(n)
-    return uz, ok
+            pass
+    if not out[1]:
+        return np.zeros(n), False, out[2], out[3], out[4], False
+    return out
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -264,7 +280,7 @@ def start(tp, q, max_step, tol, max_iter, max_halvings):
     yu = np.zeros(tp.shape[0] + 2)
     if not twisted(core.layout(tp, q)[3]):
         return yu
-    uz, ok = solve(tp, q, max_step, tol, max_iter, max_halvings)
+    uz, ok, _, _, _, _ = solve(tp, q, max_step, tol, max_iter, max_halvings)
     if ok:
         yu[:tp.shape[0]] = uz
     return yu

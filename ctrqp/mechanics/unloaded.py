@@ -38,7 +38,12 @@ from ctrqp.mechanics import core, torsion
 from ctrqp.mechanics.conjugate import eigen_angles, phase_steps, scales, wavenumber
 from ctrqp.mechanics.state import first_order_twists
 
-__all__ = ["reduced_count", "stable_sweep", "twisted_rows"]
+__all__ = ["RECORD_BELOW", "reduced_count", "stable_sweep", "twisted_rows"]
+
+RECORD_BELOW = 1e-6
+"""Residual (1/m) below which the reduced Newton integrates its next full step with the frame
+and the Jacobi fields (:func:`ctrqp.mechanics.torsion.predict`): from there Newton usually
+lands within the tolerance, and that integration is then the row's last."""
 
 
 @njit(cache=True)
@@ -68,15 +73,21 @@ def reduced_count(tp, q, nodes, max_phase_step):
 
 
 @njit(cache=True)
+def _counted_stable(tp, q, nodes, max_phase_step):
+    """Whether the reduced test of the Jacobi frames ``nodes`` finds no negative eigenvalue."""
+    try:
+        conjugate, negative = reduced_count(tp, q, nodes, max_phase_step)
+    except Exception:  # a LAPACK failure on a degenerate frame
+        return False
+    return conjugate == 0 and negative == 0
+
+
+@njit(cache=True)
 def _stable(tp, q, uz, max_step, max_phase_step, jacobian):
     """``(stable by the reduced test, x, frame)`` of the reduced solution ``uz`` (with
     ``jacobian``, the columns along ``q`` too)."""
     x, F, nodes = torsion.integrate(tp, q, uz, max_step, True, jacobian)
-    try:
-        conjugate, negative = reduced_count(tp, q, nodes, max_phase_step)
-    except Exception:  # a LAPACK failure on a degenerate frame
-        return False, x, F
-    return conjugate == 0 and negative == 0, x, F
+    return _counted_stable(tp, q, nodes, max_phase_step), x, F
 
 
 @njit(cache=True)
@@ -91,11 +102,16 @@ def stable_sweep(tp, q, uz, max_step, tol, max_iter, max_halvings, max_phase_ste
         start = uz.copy()
         start[0] += du
         try:
-            u, ok = torsion.predict(tp, q, start, max_step, tol, max_iter, max_halvings)
+            u, ok, x, F, nodes, recorded = torsion.predict(tp, q, start, max_step, tol,
+                                                           max_iter, max_halvings,
+                                                           RECORD_BELOW, jacobian)
         except Exception:  # a singular B in numba's LAPACK call
             continue
         if ok:
-            stable, x, F = _stable(tp, q, u, max_step, max_phase_step, jacobian)
+            if recorded:
+                stable = _counted_stable(tp, q, nodes, max_phase_step)
+            else:
+                stable, x, F = _stable(tp, q, u, max_step, max_phase_step, jacobian)
             if stable:
                 return u, True, x, F
     x, F, _ = torsion.integrate(tp, q, uz, max_step, False, False)
@@ -134,10 +150,14 @@ def twisted_rows(tp, qs, todo, max_step, tol, max_iter, max_halvings, max_phase_
         q = qs[row]
         if not todo[row] or (jacobian and np.min(core.layout(tp, q)[4]) <= 0.0):
             continue
-        uz, ok = torsion.solve(tp, q, max_step, tol, max_iter, max_halvings)
+        uz, ok, x, F, nodes, recorded = torsion.solve(tp, q, max_step, tol, max_iter,
+                                                      max_halvings, RECORD_BELOW, jacobian)
         if not ok:
             continue
-        stable, x, F = _stable(tp, q, uz, max_step, max_phase_step, jacobian)
+        if recorded:
+            stable = _counted_stable(tp, q, nodes, max_phase_step)
+        else:
+            stable, x, F = _stable(tp, q, uz, max_step, max_phase_step, jacobian)
         if not stable:
             uz, stable, x, F = stable_sweep(tp, q, uz, max_step, tol, max_iter,
                                             sweep_halvings, max_phase_step, jacobian)
