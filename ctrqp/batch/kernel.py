@@ -81,7 +81,7 @@ WARM_METHODS = ("chord", "newton")
 """Solve methods of a warm start that is kept without a cold check."""
 
 FRAME_ONLY = frozenset({"tip", "rotation"})
-"""Quantities for which a cold map takes every unloaded row without the full model."""
+"""The quantities of the tip frame (a map of these alone needs no Jacobian)."""
 
 ARC_QUANTITIES = FRAME_ONLY | {"J", "vmi", "oriented_vmi"}
 """Quantities for which a cold map takes the unloaded rows without the full model."""
@@ -189,9 +189,10 @@ def _without_model(robot, qs, unloaded, out, names, start, directions) -> np.nda
     residuals = np.where(reduced, res2, 0.0)
     closed = closed | reduced
     failed = np.zeros(len(qs), dtype=bool)
+    if jacobian:
+        J[reduced], Jp[reduced] = J2[reduced], Jp2[reduced]
     for i in np.flatnonzero(closed) if jacobian else ():
-        kin = SimpleNamespace(J=J2[i], Jp=Jp2[i]) if reduced[i] else SimpleNamespace(J=J[i],
-                                                                                  Jp=Jp[i])
+        kin = SimpleNamespace(J=J[i], Jp=Jp[i])
         for name in set(names) - FRAME_ONLY:
             try:
                 out[name][i] = QUANTITIES[name].compute(None, kin, directions.get(name))

@@ -218,7 +218,8 @@ def restarts(robot, q, w, yu, search, full=True):
     """Newton from :func:`restart_starts` until one converges (``None`` if none does);
     ``full``: ``w`` is the full load of the search."""
     for trial in restart_starts(robot, q, w, yu):
-        res = search.newton(robot, q, w, trial, STEP_ITER, 8, full=full)
+        res = search.newton(robot, q, w, trial, torsion.SWEEP_ITER, torsion.SWEEP_HALVINGS,
+                            full=full)
         if converged(res):
             return res
     return None

@@ -203,7 +203,7 @@ fails, smallest first (the full model's torsion sweep,
 
 SWEEP_ITER = 10
 """Newton iterations from each start of :data:`SWEEP` (line search: up to
-:data:`SWEEP_HALVINGS` halvings), as the full model's sweep."""
+:data:`SWEEP_HALVINGS` halvings), here and in the full model's sweep."""
 
 SWEEP_HALVINGS = 8
 """Halvings of the line search from each start of :data:`SWEEP`."""
@@ -250,14 +250,15 @@ def solve(tp, q, max_step, tol, max_iter, max_halvings, record_below=0.0, jacobi
     """The reduced problem's solution ``(u_z(0), converged, x, frame, nodes, recorded)``
     (:func:`predict`): Newton from zero (``max_iter`` iterations, ``max_halvings`` halvings),
     then from the starts ``u_1z(0) = du`` of :data:`SWEEP` (:data:`SWEEP_ITER`,
-    :data:`SWEEP_HALVINGS`) until one converges -- deterministic."""
+    :data:`SWEEP_HALVINGS`) until one converges -- deterministic. Where none does, the
+    arrays are those of the last attempt (empty where it failed in LAPACK)."""
     n = tp.shape[0]
     uz0 = np.zeros(n)
     try:
         out = predict(tp, q, uz0, max_step, tol, max_iter, max_halvings, record_below, jacobian)
     except Exception:  # a singular B in numba's LAPACK call
-        x, F, nodes = integrate(tp, q, uz0, max_step, False, False)
-        out = (uz0.copy(), False, x, F, nodes, False)
+        out = (uz0.copy(), False, np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 2, n, n)),
+               False)
     for du in SWEEP:
         if out[1]:
             break

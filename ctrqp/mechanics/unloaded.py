@@ -83,10 +83,14 @@ def _counted_stable(tp, q, nodes, max_phase_step):
 
 
 @njit(cache=True)
-def _stable(tp, q, uz, max_step, max_phase_step, jacobian):
-    """``(stable by the reduced test, x, frame)`` of the reduced solution ``uz`` (with
-    ``jacobian``, the columns along ``q`` too)."""
-    x, F, nodes = torsion.integrate(tp, q, uz, max_step, True, jacobian)
+def _stable(tp, q, uz, solved, max_step, max_phase_step, jacobian):
+    """``(stable by the reduced test, x, frame)`` of the reduced solution ``uz``, from the
+    arrays ``solved = (x, frame, nodes, recorded)`` of its Newton where they carry the frame
+    (``recorded``), else from one more integration (with ``jacobian``, the columns along
+    ``q`` too)."""
+    x, F, nodes, recorded = solved
+    if not recorded:
+        x, F, nodes = torsion.integrate(tp, q, uz, max_step, True, jacobian)
     return _counted_stable(tp, q, nodes, max_phase_step), x, F
 
 
@@ -96,8 +100,8 @@ def stable_sweep(tp, q, uz, max_step, tol, max_iter, max_halvings, max_phase_ste
     """Stage 8 of a cold unloaded solve in the reduced problem: Newton (``max_iter``
     iterations, ``max_halvings`` halvings) from the starts ``u_1z(0) + du`` of
     :data:`~ctrqp.mechanics.torsion.SWEEP` around the unstable solution ``uz``; ``(u_z(0),
-    found, x, frame)`` of the first the reduced test finds stable (``found`` false: none;
-    ``jacobian``: see :func:`_stable`)."""
+    found, x, frame)`` of the first the reduced test finds stable (``found`` false: none,
+    and the arrays are empty; ``jacobian``: see :func:`_stable`)."""
     for du in torsion.SWEEP:
         start = uz.copy()
         start[0] += du
@@ -108,14 +112,11 @@ def stable_sweep(tp, q, uz, max_step, tol, max_iter, max_halvings, max_phase_ste
         except Exception:  # a singular B in numba's LAPACK call
             continue
         if ok:
-            if recorded:
-                stable = _counted_stable(tp, q, nodes, max_phase_step)
-            else:
-                stable, x, F = _stable(tp, q, u, max_step, max_phase_step, jacobian)
+            stable, x, F = _stable(tp, q, u, (x, F, nodes, recorded), max_step,
+                                   max_phase_step, jacobian)
             if stable:
                 return u, True, x, F
-    x, F, _ = torsion.integrate(tp, q, uz, max_step, False, False)
-    return uz, False, x, F
+    return uz, False, np.zeros((0, 0)), np.zeros((0, 0))
 
 
 @njit(cache=True)
@@ -154,10 +155,8 @@ def twisted_rows(tp, qs, todo, max_step, tol, max_iter, max_halvings, max_phase_
                                                       max_halvings, RECORD_BELOW, jacobian)
         if not ok:
             continue
-        if recorded:
-            stable = _counted_stable(tp, q, nodes, max_phase_step)
-        else:
-            stable, x, F = _stable(tp, q, uz, max_step, max_phase_step, jacobian)
+        stable, x, F = _stable(tp, q, uz, (x, F, nodes, recorded), max_step, max_phase_step,
+                               jacobian)
         if not stable:
             uz, stable, x, F = stable_sweep(tp, q, uz, max_step, tol, max_iter,
                                             sweep_halvings, max_phase_step, jacobian)
