@@ -68,6 +68,22 @@ def test_recording_leaves_the_residual_as_it_is(robot):
 
 
 @pytest.mark.parametrize("name", ["paper", "two_tube", "four_tube"])
+def test_values_alone_are_the_same_bits(name):
+    """The value-only integration of the line search's short trials
+    (:data:`~ctrqp.mechanics.torsion.VALUES_BELOW`) gives the values of the full one, bit for
+    bit, also far from a solution."""
+    robot = preset(name)
+    tp, n = robot.tube_table, robot.n
+    rng = np.random.default_rng(2)
+    for q in _twisted_rows(robot, 40, 4):
+        uz = rng.normal(0.0, 3.0, n)
+        full = torsion.integrate(tp, q, uz, robot.max_step, False, False)[0]
+        values = torsion.integrate(tp, q, uz, robot.max_step, False, False, False)[0]
+        assert values.shape == (2 * n - 1, 1)
+        assert np.array_equal(values[:, 0], full[:, 0])
+
+
+@pytest.mark.parametrize("name", ["paper", "two_tube", "four_tube"])
 def test_twisted_rows_are_the_cold_solves(name):
     """Rows within 1e-10 m and 1e-9 of ``robot.solve`` (its stable search included), J and Jp
     within 1e-8 relative of ``robot.kinematics``; untwisted rows are left to the closed form."""

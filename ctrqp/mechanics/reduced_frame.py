@@ -24,20 +24,23 @@ __all__ = ["add_length_terms", "frame_rhs", "initial", "length_columns", "record
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def initial(tp, q, uz, record, jacobian):
+def initial(tp, q, uz, record, jacobian, tangent=True):
     """The reduced states at the base (rows ``[theta_2..theta_n, u_1z..u_nz]``, ``psi_1``
     with ``record``) and the frame (12 rows, its value only without ``jacobian``; none
-    without ``record``), by column."""
+    without ``record``), by column; without ``tangent`` (then neither ``record`` nor
+    ``jacobian``) the value column alone."""
     n = tp.shape[0]
-    nc = 1 + n + (2 * n if jacobian else 0)
+    nc = 1 + n + (2 * n if jacobian else 0) if tangent else 1
     x = np.zeros((2 * n if record else 2 * n - 1, nc))
     for i in range(n):
         x[n - 1 + i, 0] = uz[i]
-        x[n - 1 + i, 1 + i] = 1.0
+        if tangent:
+            x[n - 1 + i, 1 + i] = 1.0
     for i in range(1, n):
         x[i - 1, 0] = q[2 * i] - q[0] - q[2 * i + 1] * uz[i] + q[1] * uz[0]
-        x[i - 1, 1] = q[1]
-        x[i - 1, 1 + i] = -q[2 * i + 1]
+        if tangent:
+            x[i - 1, 1] = q[1]
+            x[i - 1, 1 + i] = -q[2 * i + 1]
         if jacobian:
             a = 1 + n
             x[i - 1, a + 2 * i] = 1.0

@@ -35,8 +35,8 @@ from numba import njit
 from ctrqp.mechanics import core, reduced_frame
 from ctrqp.mechanics.jets import FASTMATH
 
-__all__ = ["SWEEP", "SWEEP_HALVINGS", "SWEEP_ITER", "integrate", "predict", "residual", "solve",
-           "start", "twisted"]
+__all__ = ["SWEEP", "SWEEP_HALVINGS", "SWEEP_ITER", "VALUES_BELOW", "integrate", "predict",
+           "residual", "solve", "start", "twisted"]
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -69,13 +69,13 @@ def _coefficients(tp, present, curved, g, length, co):
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _rhs(co, x, out, wk):
-    """``out = length f(x)`` and its tangent columns on a segment of coefficients ``co``
+def _rhs(co, x, kk, st, wk):
+    """``kk[st] = length f(x)`` and its tangent columns on a segment of coefficients ``co``
     (:func:`_coefficients`); ``x`` rows ``[theta_2..theta_n, u_1z..u_nz]`` and, where it has
     ``2n`` rows, the twist angle ``psi_1`` of tube 1 (``psi_1' = u_1z``); columns ``[value,
-    d/du_1z(0) .. d/du_nz(0)]``; ``wk`` (4 x (1 + n)) scratch: ``u_x``, ``u_y`` by column
-    (the bending ``u_1xy`` of the value in ``wk[:2, 0]`` on return), ``sin``, ``cos theta_i``
-    by tube."""
+    d/du_1z(0) .. d/du_nz(0)]``; ``wk`` (4 x the larger of the columns and ``n``) scratch:
+    ``u_x``, ``u_y`` by column (the bending ``u_1xy`` of the value in ``wk[:2, 0]`` on
+    return), ``sin``, ``cos theta_i`` by tube."""
     n = co.shape[1]
     nc = x.shape[1]
     wk[0, 0] = co[0, 0]
@@ -94,41 +94,41 @@ def _rhs(co, x, out, wk):
                 wk[0, k] -= w * s * x[i - 1, k]
                 wk[1, k] += w * c * x[i - 1, k]
     for k in range(nc):
-        out[n - 1, k] = co[1, 0] * wk[1, k]
+        kk[st, n - 1, k] = co[1, 0] * wk[1, k]
     for i in range(1, n):
         row = n - 1 + i
         a = co[1, i]
         if a == 0.0:
             for k in range(nc):
-                out[row, k] = 0.0
+                kk[st, row, k] = 0.0
             continue
         s, c = wk[2, i], wk[3, i]
         ds = s * wk[1, 0] + c * wk[0, 0]
-        out[row, 0] = a * (c * wk[1, 0] - s * wk[0, 0])
+        kk[st, row, 0] = a * (c * wk[1, 0] - s * wk[0, 0])
         for k in range(1, nc):
-            out[row, k] = a * (c * wk[1, k] - s * wk[0, k] - x[i - 1, k] * ds)
+            kk[st, row, k] = a * (c * wk[1, k] - s * wk[0, k] - x[i - 1, k] * ds)
     for i in range(1, n):
         for k in range(nc):
-            out[i - 1, k] = co[2, i] * (x[n - 1 + i, k] - x[n - 1, k])
+            kk[st, i - 1, k] = co[2, i] * (x[n - 1 + i, k] - x[n - 1, k])
     if x.shape[0] == 2 * n:
         for k in range(nc):
-            out[2 * n - 1, k] = co[2, 0] * x[n - 1, k]
+            kk[st, 2 * n - 1, k] = co[2, 0] * x[n - 1, k]
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _combine(y, k, h, weights, count, out):
-    """``out = y + h sum_{m < count} weights[m] k[m]`` (a stage or the step of the tableau;
-    ``out`` may be ``y``)."""
+def _combine(y, k, h, W, row, count, out):
+    """``out = y + h sum_{m < count} W[row, m] k[m]`` (a stage or the step of the tableau;
+    ``out`` may be ``y``; indices, not views, in the inner loop)."""
     for r in range(y.shape[0]):
         for c in range(y.shape[1]):
             v = y[r, c]
             for m in range(count):
-                v += h * weights[m] * k[m, r, c]
+                v += h * W[row, m] * k[m, r, c]
             out[r, c] = v
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def integrate(tp, q, uz, max_step, record, jacobian):
+def integrate(tp, q, uz, max_step, record, jacobian, tangent=True):
     """The reduced problem from ``u_z(0) = uz`` on the full model's grid and tableau:
     ``(x, frame, nodes)``, ``x`` the states at the tip (rows of :func:`_rhs`, columns value
     and ``d/du_z(0)``, with ``jacobian`` then ``d/dq``). With ``record``, also ``psi_1``, the
@@ -136,12 +136,13 @@ def integrate(tp, q, uz, max_step, record, jacobian):
     and every step (:func:`~ctrqp.mechanics.reduced_frame.record_nodes`); else those are empty
     (see :mod:`ctrqp.mechanics.reduced_frame`). The frame has the columns of ``x`` with
     ``jacobian``, else its value only; ``jacobian`` needs ``record`` and segments of
-    positive length."""
+    positive length. Without ``tangent`` (then neither ``record`` nor ``jacobian``) ``x`` has
+    the value column alone: the same values, bit for bit (tested)."""
     n = tp.shape[0]
     A, bw = core.TABLEAU
     stages = bw.shape[1]
     s_dep, e_dep, present, curved, nominal = core.layout(tp, q)
-    x, F = reduced_frame.initial(tp, q, uz, record, jacobian)
+    x, F = reduced_frame.initial(tp, q, uz, record, jacobian, tangent)
     total = 1
     for g in range(nominal.shape[0] if record else 0):
         total += core.steps_of(tp, nominal, curved, g, max_step)
@@ -152,7 +153,7 @@ def integrate(tp, q, uz, max_step, record, jacobian):
     xt = np.empty(x.shape)
     kf = np.zeros((stages, F.shape[0], F.shape[1]))
     Ft = np.empty(F.shape)
-    wk = np.zeros((4, x.shape[1]))
+    wk = np.zeros((4, max(x.shape[1], n)))
     co = np.zeros((3, n))
     dl = np.zeros(x.shape[1])
     j = 1
@@ -164,27 +165,28 @@ def integrate(tp, q, uz, max_step, record, jacobian):
             reduced_frame.length_columns(n, s_dep[g], e_dep[g], nominal[g], dl)
         for _ in range(nsteps):
             for st in range(stages):
-                _combine(x, kk, h, A[st], st, xt)
-                _rhs(co, xt, kk[st], wk)
+                _combine(x, kk, h, A, st, st, xt)
+                _rhs(co, xt, kk, st, wk)
                 if record:
-                    _combine(F, kf, h, A[st], st, Ft)
+                    _combine(F, kf, h, A, st, st, Ft)
                     reduced_frame.frame_rhs(nominal[g], wk, xt[n - 1], Ft, kf[st])
                 if jacobian:
                     reduced_frame.add_length_terms(dl, kk[st])
                     reduced_frame.add_length_terms(dl, kf[st])
-            _combine(x, kk, h, bw[0], stages, x)
+            _combine(x, kk, h, bw, 0, stages, x)
             if record:
-                _combine(F, kf, h, bw[0], stages, F)
+                _combine(F, kf, h, bw, 0, stages, F)
                 reduced_frame.record_nodes(tp, present[g], x, nodes, j)
                 j += 1
     return x, F, nodes
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _evaluate(tp, q, uz, max_step, record, jacobian):
-    """``(b, B, x, frame, nodes)``: :func:`residual` with the arrays of :func:`integrate`."""
+def _evaluate(tp, q, uz, max_step, record, jacobian, tangent=True):
+    """``(b, B, x, frame, nodes)``: :func:`residual` with the arrays of :func:`integrate`
+    (``B`` empty without ``tangent``)."""
     n = tp.shape[0]
-    x, F, nodes = integrate(tp, q, uz, max_step, record, jacobian)
+    x, F, nodes = integrate(tp, q, uz, max_step, record, jacobian, tangent)
     return x[n - 1:2 * n - 1, 0].copy(), x[n - 1:2 * n - 1, 1:1 + n].copy(), x, F, nodes
 
 
@@ -209,6 +211,12 @@ SWEEP_HALVINGS = 8
 """Halvings of the line search from each start of :data:`SWEEP`."""
 
 
+VALUES_BELOW = 0.5
+"""Line-search steps below this fraction of the Newton step are tried on the values alone
+(:func:`predict`; the tangent columns only where the step is accepted): the trials of a
+stagnating Newton cost a fraction of a full integration."""
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def predict(tp, q, uz0, max_step, tol, max_iter, max_halvings, record_below=0.0,
             jacobian=False):
@@ -217,7 +225,8 @@ def predict(tp, q, uz0, max_step, tol, max_iter, max_halvings, record_below=0.0,
     recorded)``, the arrays of :func:`integrate` at the last point accepted. A full step from
     a residual below ``record_below`` (1/m; where the next point is likely the solution) is
     integrated with ``record`` (and ``jacobian``), which changes no value: ``recorded`` says
-    whether the arrays returned carry them."""
+    whether the arrays returned carry them. Trials shorter than :data:`VALUES_BELOW` of the
+    Newton step integrate the values alone (the same bits)."""
     uz = uz0.copy()
     b, B, x, F, nodes = _evaluate(tp, q, uz, max_step, False, False)
     recorded = False
@@ -233,9 +242,14 @@ def predict(tp, q, uz0, max_step, tol, max_iter, max_halvings, record_below=0.0,
         for _ in range(max_halvings + 1):
             trial = uz + t * delta
             rec = t == 1.0 and np.max(np.abs(b)) < record_below
-            b2, B2, x2, F2, nodes2 = _evaluate(tp, q, trial, max_step, rec, jacobian and rec)
+            tangent = t >= VALUES_BELOW
+            b2, B2, x2, F2, nodes2 = _evaluate(tp, q, trial, max_step, rec, jacobian and rec,
+                                               tangent)
             sq2 = np.sum(b2 * b2)
             if sq2 <= (1.0 - 1e-4 * t) * sq:
+                if not tangent:  # the accepted point with its columns
+                    b2, B2, x2, F2, nodes2 = _evaluate(tp, q, trial, max_step, False, False)
+                    sq2 = np.sum(b2 * b2)
                 uz, b, B, sq, x, F, nodes, recorded = trial, b2, B2, sq2, x2, F2, nodes2, rec
                 accepted = True
                 break

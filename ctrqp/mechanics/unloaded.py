@@ -40,7 +40,7 @@ from ctrqp.mechanics.state import first_order_twists
 
 __all__ = ["RECORD_BELOW", "reduced_count", "stable_sweep", "twisted_rows"]
 
-RECORD_BELOW = 1e-6
+RECORD_BELOW = 1e-4
 """Residual (1/m) below which the reduced Newton integrates its next full step with the frame
 and the Jacobi fields (:func:`ctrqp.mechanics.torsion.predict`): from there Newton usually
 lands within the tolerance, and that integration is then the row's last."""
