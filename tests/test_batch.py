@@ -117,6 +117,20 @@ def test_chunking_and_the_local_engine_do_not_change_a_bit(robot):
                                   progress=False, chunk=2 * SEGMENT))
 
 
+def test_cold_blocks_keep_the_input_order(robot):
+    """A cold map takes its segments in input order (``ordered=False``), a warm one in
+    nearest-neighbour order: the same rows either way."""
+    rows = cb.Samples(robot, 2 * SEGMENT + 5, seed=3)
+    ordered, plain = rows.block(0, rows.size), rows.block(0, rows.size, False)
+    assert np.array_equal(plain.index, np.arange(rows.size))
+    assert not np.array_equal(ordered.index, plain.index)
+    assert np.array_equal(plain.qs[ordered.index], ordered.qs)
+    assert np.array_equal(plain.chain_starts, ordered.chain_starts)
+    array = cb.inputs.ArrayRows(robot, plain.qs)
+    assert np.array_equal(array.block(0, rows.size, False).qs, plain.qs)
+    assert np.array_equal(array.block(0, rows.size).index, ordered.index)
+
+
 def test_warm_starts_follow_a_grid_line_and_agree_with_cold_solves(robot):
     grid = cb.Grid(robot, (np.linspace(-3.0, 3.0, 2 * SEGMENT), np.array([0.06]),
                            np.array([2.0]), np.array([0.05]), np.array([-1.0]),

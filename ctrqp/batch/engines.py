@@ -54,7 +54,8 @@ class Job:
 def run_part(job: Job, part) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Evaluate one chunk: ``part`` is a :class:`Block` or ``(source, start, stop)`` to
     generate it from. Returns ``(input rows, arrays)``."""
-    block: Block = part if isinstance(part, Block) else part[0].block(part[1], part[2])
+    block: Block = (part if isinstance(part, Block)
+                    else part[0].block(part[1], part[2], job.start == "warm"))
     arrays = evaluate_chunk(job.robot, block.qs, block.wrenches, job.quantities,
                             directions=job.directions, chain_starts=block.chain_starts,
                             start=job.start)

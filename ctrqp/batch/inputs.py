@@ -9,6 +9,8 @@ greedy nearest-neighbour order (from the segment's first row, in the scaled coor
 ``cos alpha_i, sin alpha_i, beta_i / 0.1 m``); grid rows follow the grid lines (a
 boustrophedon: the fastest axis runs back and forth, so consecutive rows are one grid step
 apart). Each block reports the input row of every evaluated row, and results go back to it.
+A cold evaluation, whose rows do not depend on their neighbours, asks for blocks without the
+nearest-neighbour order (``ordered=False``: the same results, without the cost of the tour).
 """
 
 from __future__ import annotations
@@ -65,6 +67,11 @@ def nearest_neighbour_order(qs: np.ndarray) -> np.ndarray:
     return np.concatenate([rows[tour], np.flatnonzero(~finite)])
 
 
+def _order(qs: np.ndarray, ordered: bool) -> np.ndarray:
+    """The visiting order of a segment: :func:`nearest_neighbour_order` or the input's."""
+    return nearest_neighbour_order(qs) if ordered else np.arange(len(qs))
+
+
 def snake_index(p: np.ndarray, sizes: Sequence[int]) -> np.ndarray:
     """Multi-indices (len(p) x axes) of the positions ``p`` along a boustrophedon of a grid
     of ``sizes`` (last axis fastest): the reflected mixed-radix Gray code, so consecutive
@@ -111,12 +118,13 @@ class ArrayRows:
         self.wrenches = check_wrenches(wrenches, len(arr))
         self.size = len(arr)
 
-    def block(self, start: int, stop: int) -> Block:
-        """The rows ``[start, stop)`` (``start`` a multiple of :data:`SEGMENT`)."""
+    def block(self, start: int, stop: int, ordered: bool = True) -> Block:
+        """The rows ``[start, stop)`` (``start`` a multiple of :data:`SEGMENT`); each segment in
+        nearest-neighbour order, or in input order without ``ordered``."""
         index, chains = [], []
         for a in range(start, stop, SEGMENT):
             b = min(a + SEGMENT, stop)
-            index.append(a + nearest_neighbour_order(self.qs[a:b]))
+            index.append(a + _order(self.qs[a:b], ordered))
             chains.append(np.arange(b - a) == 0)
         idx = np.concatenate(index) if index else np.zeros(0, dtype=np.int64)
         if self.wrenches.ndim == 2:
@@ -158,8 +166,9 @@ class Grid:
     def size(self) -> int:
         return int(np.prod(self.sizes))
 
-    def block(self, start: int, stop: int) -> Block:
-        """The grid positions ``[start, stop)`` (the row of position ``p`` is ``p``)."""
+    def block(self, start: int, stop: int, ordered: bool = True) -> Block:
+        """The grid positions ``[start, stop)`` (the row of position ``p`` is ``p``; along the
+        grid lines, ``ordered`` or not: that order costs nothing)."""
         idx = np.arange(start, stop, dtype=np.int64)
         digits = snake_index(idx, self.sizes)
         values = np.column_stack([a[digits[:, k]] for k, a in enumerate(self.axes)])
@@ -187,14 +196,16 @@ class Samples:
     def size(self) -> int:
         return self.count
 
-    def block(self, start: int, stop: int) -> Block:
+    def block(self, start: int, stop: int, ordered: bool = True) -> Block:
+        """The samples ``[start, stop)`` (``start`` a multiple of :data:`SEGMENT`); each
+        segment in nearest-neighbour order, or in the order drawn without ``ordered``."""
         index, qs, chains = [], [], []
         for a in range(start, stop, SEGMENT):
             b = min(a + SEGMENT, stop)
             rng = np.random.default_rng([self.seed, a // SEGMENT])
             seg = self.robot.random_qs(rng, b - a, gamma_range=self.gamma_range,
                                        alpha_range=self.alpha_range)
-            order = nearest_neighbour_order(seg)
+            order = _order(seg, ordered)
             index.append(a + order)
             qs.append(seg[order])
             chains.append(np.arange(b - a) == 0)

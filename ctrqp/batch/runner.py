@@ -77,10 +77,12 @@ def chunk_size(rows: int, workers: int, order: int, chunk: int | None = None, *,
     return SEGMENT * max(1, math.ceil(size / SEGMENT))
 
 
-def _parts(rows, size: int) -> Iterator:
+def _parts(rows, size: int, ordered: bool) -> Iterator:
+    """The chunks of ``rows``: blocks of an array (``ordered`` for warm starts), the ranges
+    of a grid or samples (their workers draw them)."""
     for a in range(0, rows.size, size):
         b = min(a + size, rows.size)
-        yield rows.block(a, b) if isinstance(rows, ArrayRows) else (rows, a, b)
+        yield rows.block(a, b, ordered) if isinstance(rows, ArrayRows) else (rows, a, b)
 
 
 def _bar(progress: Progress, total: int, desc: str):
@@ -118,7 +120,7 @@ def _run(robot: Robot, rows, job: Job, sink, engine, chunk: int | None, progress
         described = eng.describe()
         update = _bar(progress, rows.size, "batch")
         seen: set[int] = set()
-        for k, (index, arrays) in eng.map(job, _parts(rows, size)):
+        for k, (index, arrays) in eng.map(job, _parts(rows, size, job.start == "warm")):
             if k in seen:
                 continue  # never written twice
             seen.add(k)

@@ -12,7 +12,6 @@ import math
 from collections.abc import Iterator
 
 import numpy as np
-import scipy.optimize
 from numpy.typing import ArrayLike
 
 from ctrqp.errors import ConfigurationError
@@ -226,7 +225,11 @@ def restarts(robot, q, w, yu, search, full=True):
 
 
 def scipy_root(robot, q, w, yu, search):
-    """Stage 4: SciPy ``root(method="hybr")`` with the exact Jacobian, polished by Newton."""
+    """Stage 4: SciPy ``root(method="hybr")`` with the exact Jacobian, polished by Newton
+    (SciPy's optimiser imported here: few solves get this far, and a batch worker starts
+    faster without it)."""
+    import scipy.optimize
+
     tp, max_step = robot.tube_table, robot.max_step
     nu = robot.n + 2
     S1 = core.unknown_seeds(robot.n)
