@@ -70,9 +70,9 @@ ROW_SECONDS = {0: 7e-4, 1: 9e-4, 2: 1.5e-3}
 cold starts, random samples, measured on the shared 2-core machine): what the default chunk
 size is computed from (see :func:`row_seconds`)."""
 
-ARC_ROW_SECONDS = {0: 1e-4, 1: 1.5e-4}
+ARC_ROW_SECONDS = {0: 8e-5, 1: 1.3e-4}
 """The same for a cold unloaded map of :data:`ARC_QUANTITIES` alone (``ctrqp bench map
---parts rows``: 0.087 ms a row for the tip, 0.141 ms with J and the VMI)."""
+--parts rows``: 0.072 ms a row for the tip, 0.118 ms with J and the VMI)."""
 
 STARTS = ("cold", "warm")
 """The start policies of :func:`evaluate_chunk`."""
