@@ -210,6 +210,17 @@ def test_bench_map_rows_case_times_each_quantity_set():
         bench_map(parts=("rowz",))
 
 
+def test_bench_map_scaling_case_lets_its_engines_take_turns():
+    from ctrqp.bench.maps import bench_map, table
+
+    data = bench_map(samples=64, workers=2, parts=("scaling",))["scaling"]
+    assert data["workers"] == 2 and set(data["seconds"]) == {"1", "2"}
+    assert all(t > 0.0 for t in data["seconds"].values())
+    assert data["speedup"] == data["seconds"]["1"] / data["seconds"]["2"]
+    assert "scaling  tip only, 64 rows: 1 worker(s)" in table({"seed": 0, "cpus": 2,
+                                                               "scaling": data})
+
+
 def test_row_checks_agree_with_check_q(robot):
     """The vectorised row checks give every row the code ``check_q`` gives it, inside,
     outside, on the boundary and with NaN."""

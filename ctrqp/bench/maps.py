@@ -11,6 +11,9 @@ cases include the start:
 * ``scaling``: tip only on 1 and on every local worker (warm), the speed-up;
 * ``dask``: tip only on a Dask ``LocalCluster`` of one process per core against the local
   engine (both warm, and the cluster's start);
+  both cases start their two engines first and let them take turns, :data:`REPEATS` rounds,
+  medians (one run after the other, the machine's drift made the speed-up anything from
+  x1.7 to x2.2);
 * ``memory``: the peak resident memory of a fresh process that streams a tip-only map of
   N rows to ``.npz`` (its own, and the largest of its workers'), for each N;
 * ``rows``: the time per row of one process (``engine="serial"``, no worker start) for each
@@ -77,33 +80,42 @@ def _case(name: str, count: int, seed: int, workers: int | None) -> dict:
             "call_per_s": count / t_call, "warm_per_s": count / t_warm}
 
 
+def _alternating(rows, engines: Sequence) -> list[float]:
+    """The median time of a tip-only map of ``rows`` on each of the started ``engines``, the
+    engines taking turns for :data:`REPEATS` rounds (the machine's drift hits them alike)."""
+    for engine in engines:
+        _warm(engine, ("tip",))
+    times: list[list[float]] = [[] for _ in engines]
+    for _ in range(REPEATS):
+        for k, engine in enumerate(engines):
+            times[k].append(_timed(rows, ("tip",), engine))
+    return [statistics.median(t) for t in times]
+
+
 def _scaling(count: int, seed: int, workers: int | None) -> dict:
     rows = cb.Samples(paper_robot(), count, seed)
-    out = {}
-    for w in (1, workers or os.cpu_count() or 1):
-        engine = LocalEngine(w)
-        _warm(engine, ("tip",))
-        out[w] = statistics.median(_timed(rows, ("tip",), engine) for _ in range(REPEATS))
-        engine.close()
-    one, many = out[1], out[max(out)]
-    return {"rows": count, "seconds": {str(k): v for k, v in out.items()},
-            "speedup": one / many, "workers": max(out)}
+    sizes = (1, workers or os.cpu_count() or 1)
+    engines = [LocalEngine(w) for w in sizes]
+    try:
+        one, many = _alternating(rows, engines)
+    finally:
+        for engine in engines:
+            engine.close()
+    return {"rows": count, "seconds": {str(sizes[0]): one, str(sizes[1]): many},
+            "speedup": one / many, "workers": sizes[1]}
 
 
 def _dask(count: int, seed: int, workers: int | None) -> dict:
     rows = cb.Samples(paper_robot(), count, seed)
     local = LocalEngine(workers)
-    _warm(local, ("tip",))
-    t_local = _timed(rows, ("tip",), local)
-    local.close()
     t0 = time.perf_counter()
     dask = DaskEngine(workers=workers)
     t_start = time.perf_counter() - t0
     try:
-        _warm(dask, ("tip",))
-        t_dask = _timed(rows, ("tip",), dask)
+        t_local, t_dask = _alternating(rows, [local, dask])
         dashboard = dask.dashboard
     finally:
+        local.close()
         dask.close()
     return {"rows": count, "local_s": t_local, "dask_s": t_dask, "cluster_start_s": t_start,
             "ratio": t_dask / t_local, "dashboard": dashboard}
