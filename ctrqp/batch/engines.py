@@ -50,12 +50,18 @@ class Job:
     start: str
     with_q: bool
 
+    @property
+    def ordered(self) -> bool:
+        """Whether chunks visit their segments in nearest-neighbour order: only warm starts
+        use it (cold rows do not depend on their neighbours)."""
+        return self.start == "warm"
+
 
 def run_part(job: Job, part) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Evaluate one chunk: ``part`` is a :class:`Block` or ``(source, start, stop)`` to
     generate it from. Returns ``(input rows, arrays)``."""
     block: Block = (part if isinstance(part, Block)
-                    else part[0].block(part[1], part[2], job.start == "warm"))
+                    else part[0].block(part[1], part[2], job.ordered))
     arrays = evaluate_chunk(job.robot, block.qs, block.wrenches, job.quantities,
                             directions=job.directions, chain_starts=block.chain_starts,
                             start=job.start)

@@ -120,7 +120,7 @@ def _run(robot: Robot, rows, job: Job, sink, engine, chunk: int | None, progress
         described = eng.describe()
         update = _bar(progress, rows.size, "batch")
         seen: set[int] = set()
-        for k, (index, arrays) in eng.map(job, _parts(rows, size, job.start == "warm")):
+        for k, (index, arrays) in eng.map(job, _parts(rows, size, job.ordered)):
             if k in seen:
                 continue  # never written twice
             seen.add(k)
