@@ -234,14 +234,15 @@ def predict(tp, q, uz0, max_step, tol, max_iter, max_halvings, record_below=0.0,
     for _ in range(max_iter):
         if not sq < np.inf:
             return uz, False, x, F, nodes, False
-        if np.max(np.abs(b)) <= tol:
+        size = np.max(np.abs(b))
+        if size <= tol:
             return uz, True, x, F, nodes, recorded
         delta = np.linalg.solve(B, -b)
         t = 1.0
         accepted = False
         for _ in range(max_halvings + 1):
             trial = uz + t * delta
-            rec = t == 1.0 and np.max(np.abs(b)) < record_below
+            rec = t == 1.0 and size < record_below
             tangent = t >= VALUES_BELOW
             b2, B2, x2, F2, nodes2 = _evaluate(tp, q, trial, max_step, rec, jacobian and rec,
                                                tangent)
