@@ -29,7 +29,7 @@ from numba import njit
 from ctrqp.mechanics.jets import (
     FASTMATH,
     NRT,
-    jquad,
+    jquad2,
     jquad_cross,
     jquad_sparse,
     jquad_square,
@@ -210,8 +210,7 @@ def rhs_tangent(T, y, d, g, tp, present, curved, M, R, wk, sp):
                 T[U, k] = ci * T[UY, k] - si * T[UX, k] + cu * T[th, k]
             if quad:
                 jquad_square(T, U, th, -T[U, 0], M, R)
-                jquad(T, U, th, UX, -ci, M, R)
-                jquad(T, U, th, UY, -si, M, R)
+                jquad2(T, U, th, UX, -ci, th, UY, -si, M, R)
         uiy = T[U, 0]
         for k in range(1, NC):
             T[row, k] = ki * (L0 * T[U, k] + T[lj, k] * uiy)
@@ -277,9 +276,7 @@ def rhs_tangent(T, y, d, g, tp, present, curved, M, R, wk, sp):
         T[dmy, k] = (T[ULX, k] * mz + uxL * T[MZ, k] - T[ULZ, k] * mx0 - uzL * T[MX, k]
                      - L0 * T[RX, k] - lk * rtfx)
     if quad:
-        jquad(T, dmx, ULZ, MY, 1.0, M, R)
-        jquad(T, dmx, ULY, MZ, -1.0, M, R)
+        jquad2(T, dmx, ULZ, MY, 1.0, ULY, MZ, -1.0, M, R)
         jquad_sparse(T, dmx, lj, RY, 1.0, M, R, sp, 0)
-        jquad(T, dmy, ULX, MZ, 1.0, M, R)
-        jquad(T, dmy, ULZ, MX, -1.0, M, R)
+        jquad2(T, dmy, ULX, MZ, 1.0, ULZ, MX, -1.0, M, R)
         jquad_sparse(T, dmy, lj, RX, -1.0, M, R, sp, 0)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 NRT = False
@@ -56,6 +57,22 @@ def jquad(T, o, a, b, c, M, R):
 
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
+def jquad2(T, o, a, b, c, a2, b2, c2, M, R):
+    """:func:`jquad` of ``(a, b, c)`` then of ``(a2, b2, c2)`` into ``T[o]`` in one pass over
+    the pairs (the same additions in the same order per pair)."""
+    col = 1 + M
+    for i in range(R):
+        ai = c * T[a, 1 + i]
+        bi = c * T[b, 1 + i]
+        a2i = c2 * T[a2, 1 + i]
+        b2i = c2 * T[b2, 1 + i]
+        for j in range(i + 1, M + 1):
+            t = T[o, col] + (ai * T[b, j] + bi * T[a, j])
+            T[o, col] = t + (a2i * T[b2, j] + b2i * T[a2, j])
+            col += 1
+
+
+@njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
 def jquad_square(T, o, a, c, M, R):
     """Quadratic part of ``c a^2 / 2``: ``T[o, (i, j)] += c a_i a_j``."""
     col = 1 + M
@@ -74,12 +91,14 @@ def jquad_sparse(T, o, s, a, c, M, R, sp, row):
     for t in range(sp[row, 0]):
         dd = sp[row, 1 + t]
         sd = c * T[s, 1 + dd]
-        if dd < R:  # pairs (dd, j), j >= dd
-            base = col + dd * M - (dd * (dd - 1)) // 2 - dd
-            for j in range(dd, M):
+        if dd < R:  # pairs (dd, j), j >= dd: one run (unsigned, so that it vectorises)
+            base = np.uint64(col + dd * M - (dd * (dd - 1)) // 2 - dd)
+            for j in range(np.uint64(dd), np.uint64(M)):
                 T[o, base + j] += sd * T[a, 1 + j]
-        for i in range(min(dd + 1, R)):  # pairs (i, dd), i <= dd
-            T[o, col + i * M - (i * (i - 1)) // 2 - i + dd] += sd * T[a, 1 + i]
+        k = col + dd  # pairs (i, dd), i <= dd: column col + i M - i (i - 1) / 2 - i + dd
+        for i in range(min(dd + 1, R)):
+            T[o, k] += sd * T[a, 1 + i]
+            k += M - 1 - i
 
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
