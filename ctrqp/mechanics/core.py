@@ -334,17 +334,32 @@ def evaluate_rhs(T, y, d, g, tp, present, curved, M, R, wk, sp):
 
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
-def _pass(F, dst, src, size, used, c0, k0, c1, k1, c2, k2):
-    """``F[dst:] = F[src:] + c0 F[k0:] (+ c1 F[k1:] + c2 F[k2:])`` over ``size`` entries."""
-    if used == 3:
+def _pass(F, dst, src, size, used, c, k):
+    """``F[dst:] = F[src:] + c[0] F[k[0]:] + ... `` (``used`` terms, added in order) over
+    ``size`` entries; ``c`` and ``k`` tuples of six."""
+    c0, c1, c2, c3, c4, c5 = c
+    k0, k1, k2, k3, k4, k5 = k
+    if used == 1:
         for e in range(size):
-            F[dst + e] = F[src + e] + c0 * F[k0 + e] + c1 * F[k1 + e] + c2 * F[k2 + e]
+            F[dst + e] = F[src + e] + c0 * F[k0 + e]
     elif used == 2:
         for e in range(size):
             F[dst + e] = F[src + e] + c0 * F[k0 + e] + c1 * F[k1 + e]
+    elif used == 3:
+        for e in range(size):
+            F[dst + e] = F[src + e] + c0 * F[k0 + e] + c1 * F[k1 + e] + c2 * F[k2 + e]
+    elif used == 4:
+        for e in range(size):
+            F[dst + e] = (F[src + e] + c0 * F[k0 + e] + c1 * F[k1 + e] + c2 * F[k2 + e]
+                          + c3 * F[k3 + e])
+    elif used == 5:
+        for e in range(size):
+            F[dst + e] = (F[src + e] + c0 * F[k0 + e] + c1 * F[k1 + e] + c2 * F[k2 + e]
+                          + c3 * F[k3 + e] + c4 * F[k4 + e])
     else:
         for e in range(size):
-            F[dst + e] = F[src + e] + c0 * F[k0 + e]
+            F[dst + e] = (F[src + e] + c0 * F[k0 + e] + c1 * F[k1 + e] + c2 * F[k2 + e]
+                          + c3 * F[k3 + e] + c4 * F[k4 + e] + c5 * F[k5 + e])
 
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
@@ -352,15 +367,15 @@ def combine(F, NC, o, y, h, weights, row, count, K, NS):
     """``T[o:o+NS] = T[y:y+NS] + h sum_j weights[row, j] T[K_j:K_j+NS]`` over the stage blocks
     ``K_j = K + j NS``, ``j < count`` (zero weights skipped, terms added in order; ``o`` may
     equal ``y``), on ``F``, the flat view of ``T`` (``NC`` columns), where a block of rows is
-    one contiguous run: up to three terms per pass over it (unsigned offsets, so that the
-    compiler can vectorise the passes)."""
+    one contiguous run: up to six terms per pass over it, so one pass for every row of
+    :data:`TABLEAU` (unsigned offsets, so that the compiler can vectorise the passes)."""
     size = np.uint64(NS * NC)
     src = np.uint64(y * NC)
     dst = np.uint64(o * NC)
     zero = np.uint64(0)
     used = 0
-    c0 = c1 = c2 = 0.0
-    k0 = k1 = k2 = zero
+    c0 = c1 = c2 = c3 = c4 = c5 = 0.0
+    k0 = k1 = k2 = k3 = k4 = k5 = zero
     for j in range(count):
         if weights[row, j] == 0.0:
             continue
@@ -370,15 +385,21 @@ def combine(F, NC, o, y, h, weights, row, count, K, NS):
             c0, k0 = c, k
         elif used == 1:
             c1, k1 = c, k
-        else:
+        elif used == 2:
             c2, k2 = c, k
+        elif used == 3:
+            c3, k3 = c, k
+        elif used == 4:
+            c4, k4 = c, k
+        else:
+            c5, k5 = c, k
         used += 1
-        if used == 3:
-            _pass(F, dst, src, size, used, c0, k0, c1, k1, c2, k2)
+        if used == 6:
+            _pass(F, dst, src, size, used, (c0, c1, c2, c3, c4, c5), (k0, k1, k2, k3, k4, k5))
             src = dst
             used = 0
     if used > 0:
-        _pass(F, dst, src, size, used, c0, k0, c1, k1, c2, k2)
+        _pass(F, dst, src, size, used, (c0, c1, c2, c3, c4, c5), (k0, k1, k2, k3, k4, k5))
 
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
