@@ -91,7 +91,7 @@ def jquad_sparse(T, o, s, a, c, M, R, sp, row):
     for t in range(sp[row, 0]):
         dd = sp[row, 1 + t]
         sd = c * T[s, 1 + dd]
-        if dd < R:  # pairs (dd, j), j >= dd: one run (unsigned, so that it vectorises)
+        if dd < R:  # pairs (dd, j), j >= dd: one run (unsigned offsets: no negative-index wrap)
             base = np.uint64(col + dd * M - (dd * (dd - 1)) // 2 - dd)
             for j in range(np.uint64(dd), np.uint64(M)):
                 T[o, base + j] += sd * T[a, 1 + j]
