@@ -12,6 +12,7 @@ from ctrqp.results import to_jsonable
 __all__ = [
     "bench_endurance",
     "bench_fk",
+    "bench_flops",
     "bench_fuzz",
     "bench_hessian",
     "bench_map",
@@ -62,6 +63,13 @@ def bench_hessian(args) -> int:
 
     return _mechanics(args, bench.hessian, "workers", "subset", "legacy", "baseline",
                       "preset")
+
+
+def bench_flops(args) -> int:
+    """``ctrqp bench flops``: :func:`ctrqp.bench.flops.bench_flops`."""
+    from ctrqp.bench import flops
+
+    return _mechanics(args, flops.bench_flops, "preset")
 
 
 def bench_accuracy(args) -> int:

@@ -144,7 +144,7 @@ ALONE = "1: timings without contention"
 
 
 def _bench_mechanics(kinds) -> None:
-    """The benchmarks of the mechanics: fk, hessian, step, accuracy, stability, fuzz."""
+    """The benchmarks of the mechanics: fk, hessian, step, accuracy, stability, flops, fuzz."""
     fk = _benchmark(kinds, "fk", "shape solves: cold, warm-started, with J and C",
                     benchmarks.bench_fk, samples=100, workers=ALONE)
     hs = _benchmark(kinds, "hessian", "the paper's Table 3: J, C, dJ, dC by derivative "
@@ -169,7 +169,10 @@ def _bench_mechanics(kinds) -> None:
     sb = _benchmark(kinds, "stability", "cost of the elastic stability measure and its "
                     "gradient against the Hessian set", benchmarks.bench_stability,
                     samples=100, what="random configurations (half loaded)", workers=ALONE)
-    for sp in (fk, hs, st, ac, sb):
+    fl = _benchmark(kinds, "flops", "flop counts and GFlop/s of each kernel pass of the "
+                    "Hessian set (counted by a Python replay, ~5 s a configuration)",
+                    benchmarks.bench_flops, samples=10, what="honest configurations")
+    for sp in (fk, hs, st, ac, sb, fl):
         sp.add_argument("--preset", choices=tuple(PRESETS), default=None,
                         help="the robot (default: the paper's three tubes)")
     fz = _benchmark(kinds, "fuzz", "cold solves of random loaded configurations: failures "
