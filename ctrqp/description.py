@@ -163,6 +163,12 @@ class RobotDescription:
         params.setflags(write=False)
         object.__setattr__(self, "tube_table", params)
 
+    def __setstate__(self, state: dict) -> None:
+        """Unpickled (in a worker process): the tube table read-only again, so that the
+        kernels run the code compiled for it instead of loading another specialisation."""
+        self.__dict__.update(state)
+        self.tube_table.setflags(write=False)
+
     # ----------------------------------------------------------------- joint space helpers
     @property
     def n(self) -> int:

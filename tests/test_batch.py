@@ -188,10 +188,11 @@ def test_ctrl_c_keeps_the_finished_chunks(robot, tmp_path):
     assert np.all(np.isfinite(back["tip"][back["status"] == st.OK]))
 
 
-def test_a_lost_local_worker_is_replaced_and_no_chunk_is_lost(robot):
+@pytest.mark.parametrize("method", ["fork", "spawn"])
+def test_a_lost_local_worker_is_replaced_and_no_chunk_is_lost(robot, method):
     rows = cb.Samples(robot, 8 * SEGMENT, seed=11)
     ref = cb.evaluate(robot, rows, engine="serial", progress=False, chunk=SEGMENT)
-    engine = LocalEngine(2)
+    engine = LocalEngine(2, start_method=method)
     killed = []
 
     def kill(done, total):
@@ -205,6 +206,36 @@ def test_a_lost_local_worker_is_replaced_and_no_chunk_is_lost(robot):
         engine.close()
     assert killed
     _assert_same(ref, out)
+
+
+def test_forked_and_spawned_workers_give_the_same_bits(robot):
+    rows = cb.Samples(robot, 3 * SEGMENT, seed=5)
+    out = {}
+    for method in ("fork", "spawn"):
+        engine = LocalEngine(2, start_method=method)
+        try:
+            out[method] = cb.evaluate(robot, rows, quantities=("tip", "J", "vmi"), engine=engine,
+                                      progress=False, chunk=SEGMENT)
+        finally:
+            engine.close()
+        assert engine.method == method and method in engine.describe()
+    _assert_same(out["fork"], out["spawn"])
+
+
+def test_workers_are_spawned_while_this_process_runs_other_threads():
+    from ctrqp.batch.engines import start_method
+
+    release = threading.Event()
+    other = threading.Thread(target=release.wait)
+    other.start()
+    try:
+        assert start_method("auto") == "spawn"
+        assert start_method("spawn") == "spawn" and start_method("fork") == "fork"
+    finally:
+        release.set()
+        other.join()
+    with pytest.raises(BatchError, match="start_method"):
+        LocalEngine(2, start_method="forkserver")
 
 
 def test_an_engine_passed_in_is_reused_and_left_open(robot):
@@ -241,3 +272,11 @@ def test_threads_are_not_needed_for_the_serial_engine(robot):
     assert threading.active_count() >= 1
     out = cb.evaluate(robot, np.zeros((0, 6)), engine="serial", progress=False)
     assert out["tip"].shape == (0, 3)
+
+
+def test_a_pickled_robot_keeps_its_tube_table_read_only(robot):
+    import pickle
+
+    copy = pickle.loads(pickle.dumps(robot))
+    assert copy == robot and not copy.tube_table.flags.writeable
+    np.testing.assert_array_equal(copy.tube_table, robot.tube_table)

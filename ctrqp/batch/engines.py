@@ -5,9 +5,14 @@ An engine's :meth:`map` takes the shared :class:`Job` and the chunk parts and yi
 ``(k, result)`` once per part, in completion order; a part whose worker died is run again
 (at most :data:`RETRIES` times), and a part that finished is never yielded twice.
 
-Local processes are started with the ``spawn`` method and one thread each (``NUMBA_NUM_THREADS``
-and the BLAS thread counts set to 1 in their environment), load the numba kernels from the
-shared on-disk cache and solve one configuration before the first chunk.
+Local processes run one thread each (``NUMBA_NUM_THREADS`` and the BLAS thread counts set to 1
+in their environment) and solve one configuration before the first chunk. They are forked from
+this process where that is safe -- on Linux, while this process runs a single thread (no
+progress-bar monitor, Dask client or notebook kernel threads whose locks a child could
+inherit held) -- after it has loaded the kernels the job needs, so that they start with
+everything imported and loaded; otherwise they are started with the ``spawn`` method and load
+the kernels from the shared on-disk cache (about a second each). See
+:data:`START_METHODS`.
 """
 
 from __future__ import annotations
@@ -17,6 +22,8 @@ import contextlib
 import multiprocessing
 import os
 import signal
+import sys
+import threading
 from collections.abc import Iterable, Iterator, Mapping
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -29,8 +36,8 @@ from ctrqp.batch.kernel import evaluate_chunk
 from ctrqp.batch.quantities import FIRST, SECOND, order_needed
 from ctrqp.errors import BatchError
 
-__all__ = ["RETRIES", "WORKER_ENV", "Job", "LocalEngine", "Parts", "SerialEngine", "run_part",
-           "warm_worker", "worker_env"]
+__all__ = ["RETRIES", "START_METHODS", "WORKER_ENV", "Job", "LocalEngine", "Parts",
+           "SerialEngine", "run_part", "start_method", "warm_worker", "worker_env"]
 
 RETRIES = 3
 """Times a chunk is run again after its worker was lost."""
@@ -38,6 +45,27 @@ RETRIES = 3
 WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
               "MKL_NUM_THREADS": "1"}
 """The environment of every worker process: one thread each."""
+
+
+START_METHODS = ("auto", "fork", "spawn")
+"""How :class:`LocalEngine` starts its processes: ``"auto"`` forks where it is safe (Linux, a
+single-threaded parent) and spawns otherwise; ``"fork"`` always forks (where the platform can:
+the caller answers for the threads of this process); ``"spawn"`` always spawns."""
+
+
+def start_method(requested: str = "auto") -> str:
+    """The start method ``"fork"`` or ``"spawn"`` that :data:`START_METHODS` entry
+    ``requested`` means now."""
+    if requested not in START_METHODS:
+        raise BatchError(f"start_method must be one of {', '.join(START_METHODS)}, got "
+                         f"{requested!r}")
+    can_fork = "fork" in multiprocessing.get_all_start_methods()
+    if requested == "fork" and not can_fork:
+        raise BatchError("start_method 'fork': this platform cannot fork processes")
+    if requested == "auto":
+        single = threading.active_count() == 1
+        return "fork" if sys.platform == "linux" and can_fork and single else "spawn"
+    return requested
 
 
 @dataclass(frozen=True)
@@ -70,16 +98,26 @@ def run_part(job: Job, part) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     return block.index, arrays
 
 
-def warm_worker(robot, order: int) -> int:
-    """Load (or compile) the kernels a job of derivative ``order`` uses; returns the pid."""
+def warm_worker(job: Job) -> int:
+    """Load (or compile) the kernels ``job`` uses -- a cold and a warm solve, the derivative
+    passes of its order, its quantities on a few random rows with and without a load -- and
+    return the pid."""
     from ctrqp.derivatives import kinematics_at
     from ctrqp.mechanics.shooting import solve_shape
 
-    q = robot.random_q(np.random.default_rng(0))
+    robot = job.robot
+    order = order_needed(job.quantities)
+    rng = np.random.default_rng(0)
+    q = robot.random_q(rng)
     shape = solve_shape(robot, q, check_stability=False)
     solve_shape(robot, q + 1e-3, guess=shape, check_stability=False)
     if order >= FIRST:
         kinematics_at(shape, hessians=order == SECOND)
+    qs = np.array([robot.random_q(rng) for _ in range(4)])
+    wrenches = np.zeros((4, 6))
+    wrenches[2:, :3] = [0.02, 0.05, -0.1]
+    evaluate_chunk(robot, qs, wrenches, job.quantities, directions=job.directions,
+                   start=job.start)
     return os.getpid()
 
 
@@ -155,25 +193,37 @@ class SerialEngine:
 
 class LocalEngine:
     """Chunks on ``workers`` local processes (default: every core), started on first use
-    and kept until :meth:`close`."""
+    (or :meth:`start`) and kept until :meth:`close`; ``start_method`` see
+    :data:`START_METHODS` (the method used is :attr:`method` once started)."""
 
-    def __init__(self, workers: int | None = None):
+    def __init__(self, workers: int | None = None, start_method: str = "auto"):
         if workers is not None and (not isinstance(workers, int) or workers < 1):
             raise BatchError(f"workers must be a positive integer, got {workers!r}")
+        if start_method not in START_METHODS:
+            raise BatchError(f"start_method must be one of {', '.join(START_METHODS)}, got "
+                             f"{start_method!r}")
         self.workers = workers or os.cpu_count() or 1
+        self.start_method = start_method
+        self.method: str | None = None
         self.pool: cf.ProcessPoolExecutor | None = None
         self.started: set[int] = set()
+
+    def start(self, job: Job) -> None:
+        """Start the workers for ``job`` now (before this process starts other threads, e.g.
+        a progress bar's, so that they can be forked)."""
+        self._start(job)
 
     def _start(self, job: Job) -> cf.ProcessPoolExecutor:
         if self.pool is None:
             before = {p.pid or 0 for p in multiprocessing.active_children()}
+            self.method = start_method(self.start_method)
+            if self.method == "fork":
+                warm_worker(job)  # the children inherit the loaded kernels
             with worker_env():
                 self.pool = cf.ProcessPoolExecutor(
-                    self.workers, mp_context=multiprocessing.get_context("spawn"),
+                    self.workers, mp_context=multiprocessing.get_context(self.method),
                     initializer=ignore_interrupts)
-                order = order_needed(job.quantities)
-                warm = [self.pool.submit(warm_worker, job.robot, order)
-                        for _ in range(self.workers)]
+                warm = [self.pool.submit(warm_worker, job) for _ in range(self.workers)]
             try:
                 for fut in warm:
                     fut.result()
@@ -236,4 +286,5 @@ class LocalEngine:
             self.pool = None
 
     def describe(self) -> str:
-        return f"local processes ({self.workers} workers, one thread each)"
+        method = f", {self.method}" if self.method else ""
+        return f"local processes ({self.workers} workers, one thread each{method})"

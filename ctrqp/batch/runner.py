@@ -92,7 +92,10 @@ def _bar(progress: Progress, total: int, desc: str):
         return None
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=total, desc=desc, unit="conf", leave=False, file=sys.stderr)
+    class Bar(tqdm):
+        monitor_interval = 0  # no monitor thread: local workers are forked while single-threaded
+
+    bar = Bar(total=total, desc=desc, unit="conf", leave=False, file=sys.stderr)
 
     def update(done: int, _: int) -> None:
         bar.n = done
@@ -117,6 +120,9 @@ def _run(robot: Robot, rows, job: Job, sink, engine, chunk: int | None, progress
         dashboard = getattr(eng, "dashboard", None)
         if dashboard and progress is not False:
             print(f"ctrqp: Dask dashboard at {dashboard}", file=sys.stderr)
+        start = getattr(eng, "start", None)
+        if start is not None:  # workers first, then the progress bar (see LocalEngine)
+            start(job)
         described = eng.describe()
         update = _bar(progress, rows.size, "batch")
         seen: set[int] = set()
