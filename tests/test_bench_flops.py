@@ -114,7 +114,7 @@ def test_a_replay_that_differs_is_reported(hessian_calls, monkeypatch):
 
     def spoiled(*args):
         out = real(*args)
-        out[0][0, 0] += 1e-6
+        out[0][0, 0] += 1.0
         return out
 
     monkeypatch.setattr(first.kernel, "py_func", spoiled)
@@ -133,3 +133,26 @@ def test_bench_flops_reports_each_pass_and_operation(tmp_path):
     second = [k for k in result["passes"] if k.startswith("integration, second order")]
     assert second and all(result["passes"][k]["gflops"] > 0 for k in second)
     assert json.loads(path.read_text())["passes"].keys() == result["passes"].keys()
+
+
+def test_iterations_replay_with_the_same_counts_on_another_robot():
+    """The chord iterations of a warm four-tube solve: their Broyden updates go through BLAS,
+    whose order of summation the replay does not share; the iterations and evaluations are
+    the same and the floats agree to ``REPLAY_RTOL``."""
+    from ctrqp.robot import four_tube_robot
+
+    robot = four_tube_robot()
+    rng = np.random.default_rng(3)
+    q = robot.random_q(rng)
+    w = np.array([0.02, 0.05, -0.1, 0.0, 0.0, 0.0])
+    previous = robot.solve(q, w)
+
+    def warm():
+        return robot.solve(q + 1e-3, w, guess=previous)
+
+    warm()
+    chord = [c for c in counting.record(warm) if c.name.endswith("core.chord")]
+    assert chord
+    counts = counting.count(chord[0])
+    evals = chord[0].kernel(*chord[0].fresh_args())[4]
+    assert counts["rhs"] == evals > 0

@@ -33,8 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba.core.registry import CPUDispatcher
 
-__all__ = ["Counted", "KernelCall", "ReplayMismatch", "count", "counted_array", "counting",
-           "record", "tally", "time_call"]
+__all__ = ["REPLAY_RTOL", "Counted", "KernelCall", "ReplayMismatch", "count", "counted_array",
+           "counting", "record", "tally", "time_call"]
 
 _TALLY = {"flop": 0, "special": 0, "rhs": 0}
 
@@ -108,9 +108,6 @@ class Counted(float):
 
     def __neg__(self) -> Counted:
         return Counted(-float(self))
-
-    def __pos__(self) -> Counted:
-        return self
 
     def __abs__(self) -> Counted:
         return Counted(abs(float(self)))
@@ -327,21 +324,49 @@ def record(fn: Callable[[], object]) -> list[KernelCall]:
     return calls
 
 
-def _close(a, b) -> bool:
-    """Equal to round-off: ``|a - b| <= 1e-12 max |b|`` per array (BLAS and LAPACK sum in
-    another order than the replay), NaN where the other is NaN."""
-    if isinstance(a, tuple | list):
-        return len(a) == len(b) and all(_close(x, y) for x, y in zip(a, b, strict=True))
-    if isinstance(b, np.ndarray) and b.dtype.kind not in "fc":
-        return bool(np.array_equal(np.asarray(a), b))
-    if isinstance(b, int | bool | np.integer | np.bool_):
-        return bool(a == b)
-    fa, fb = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    if fa.shape != fb.shape or not np.array_equal(np.isnan(fa), np.isnan(fb)):
+REPLAY_RTOL = 1e-9
+"""Float tolerance of the replay check, relative to the largest float the kernel returns:
+BLAS and LAPACK calls sum in another order than the replay, and iterations amplify that (a
+converged residual of 1e-11 differs by about 1e-13)."""
+
+
+def _leaves(out) -> list:
+    if isinstance(out, tuple | list):
+        return [leaf for item in out for leaf in _leaves(item)]
+    return [out]
+
+
+def _floats_of(x) -> bool:
+    return isinstance(x, float | complex) or (isinstance(x, np.ndarray)
+                                               and x.dtype.kind in "fc")
+
+
+def _numbers(x) -> np.ndarray:
+    a = np.asarray(x)
+    return a.astype(float) if a.dtype == object else a
+
+
+def _close(got, expected) -> bool:
+    """The same integers and flags exactly (iteration and evaluation counts: the same
+    computation), floats within :data:`REPLAY_RTOL` of the largest float returned, NaN where
+    the other is NaN."""
+    a, b = _leaves(got), _leaves(expected)
+    if len(a) != len(b):
         return False
-    ok = ~np.isnan(fb)
-    scale = float(np.abs(fb[ok]).max(initial=0.0))
-    return bool(np.all(np.abs(fa[ok] - fb[ok]) <= 1e-12 * scale))
+    floats = [_numbers(y).ravel() for y in b if _floats_of(y)]
+    scale = max((float(np.abs(f[~np.isnan(f)]).max(initial=0.0)) for f in floats), default=0.0)
+    for x, y in zip(a, b, strict=True):
+        if not _floats_of(y):
+            if not np.array_equal(np.asarray(x), np.asarray(y)):
+                return False
+            continue
+        fx, fy = _numbers(x), _numbers(y)
+        if fx.shape != fy.shape or not np.array_equal(np.isnan(fx), np.isnan(fy)):
+            return False
+        ok = ~np.isnan(fy)
+        if not np.all(np.abs(fx[ok] - fy[ok]) <= REPLAY_RTOL * scale):
+            return False
+    return True
 
 
 class ReplayMismatch(AssertionError):
@@ -351,8 +376,8 @@ class ReplayMismatch(AssertionError):
 def count(call: KernelCall) -> dict[str, int]:
     """Flops, special-function calls and right-hand-side evaluations of ``call``, replayed in
     Python; :class:`ReplayMismatch` unless the replay returns what the compiled kernel
-    returns (to round-off, see :func:`_close`; bit for bit where no BLAS call is involved, as
-    the kernels use no fast-math)."""
+    returns (see :func:`_close`; bit for bit where no BLAS call is involved, as the kernels
+    use no fast-math)."""
     expected = call.kernel(*call.fresh_args())
     with counting():
         got = call.kernel.py_func(*(counted_array(a) for a in call.fresh_args()))
