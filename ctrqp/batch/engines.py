@@ -50,7 +50,9 @@ WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_TH
 START_METHODS = ("auto", "fork", "spawn")
 """How :class:`LocalEngine` starts its processes: ``"auto"`` forks where it is safe (Linux, a
 single-threaded parent) and spawns otherwise; ``"fork"`` always forks (where the platform can:
-the caller answers for the threads of this process); ``"spawn"`` always spawns."""
+the caller answers for the threads of this process); ``"spawn"`` always spawns. ``"auto"``
+sees Python threads only: a process whose native libraries run their own thread pools in
+the workers' code (an OpenMP-threaded BLAS, say) should ask for ``"spawn"``."""
 
 
 def start_method(requested: str = "auto") -> str:
