@@ -55,12 +55,16 @@ sees Python threads only: a process whose native libraries run their own thread 
 the workers' code (an OpenMP-threaded BLAS, say) should ask for ``"spawn"``."""
 
 
-def start_method(requested: str = "auto") -> str:
-    """The start method ``"fork"`` or ``"spawn"`` that :data:`START_METHODS` entry
-    ``requested`` means now."""
+def _check_start_method(requested: str) -> None:
     if requested not in START_METHODS:
         raise BatchError(f"start_method must be one of {', '.join(START_METHODS)}, got "
                          f"{requested!r}")
+
+
+def start_method(requested: str = "auto") -> str:
+    """The start method ``"fork"`` or ``"spawn"`` that :data:`START_METHODS` entry
+    ``requested`` means now."""
+    _check_start_method(requested)
     can_fork = "fork" in multiprocessing.get_all_start_methods()
     if requested == "fork" and not can_fork:
         raise BatchError("start_method 'fork': this platform cannot fork processes")
@@ -201,9 +205,7 @@ class LocalEngine:
     def __init__(self, workers: int | None = None, start_method: str = "auto"):
         if workers is not None and (not isinstance(workers, int) or workers < 1):
             raise BatchError(f"workers must be a positive integer, got {workers!r}")
-        if start_method not in START_METHODS:
-            raise BatchError(f"start_method must be one of {', '.join(START_METHODS)}, got "
-                             f"{start_method!r}")
+        _check_start_method(start_method)
         self.workers = workers or os.cpu_count() or 1
         self.start_method = start_method
         self.method: str | None = None

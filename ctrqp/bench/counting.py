@@ -50,13 +50,16 @@ def _reset() -> None:
         _TALLY[key] = 0
 
 
-def _arith(op: Callable, array_op: Callable):
-    """A counted binary operator from ``float``'s own ``op`` (no dispatch back to
-    :class:`Counted`); with an array operand, ``array_op`` element by element."""
+def _operator(op: Callable, array_op: Callable, counts: bool = True):
+    """A binary operator from ``float``'s own ``op`` (no dispatch back to :class:`Counted`),
+    adding one flop where ``counts`` (comparisons are free); with an array operand,
+    ``array_op`` element by element."""
 
-    def counted(a, b):
+    def apply(a, b):
         if isinstance(b, np.ndarray):
             return array_op(np.asarray(a, dtype=object), b.astype(object))
+        if not counts:
+            return op(a, b)
         if isinstance(b, np.integer):
             b = int(b)
         r = op(a, b)
@@ -65,18 +68,7 @@ def _arith(op: Callable, array_op: Callable):
         _TALLY["flop"] += 1
         return Counted(r)
 
-    return counted
-
-
-def _compare(op: Callable, array_op: Callable):
-    """A comparison (free) that also takes an array operand."""
-
-    def compare(a, b):
-        if isinstance(b, np.ndarray):
-            return array_op(np.asarray(a, dtype=object), b.astype(object))
-        return op(a, b)
-
-    return compare
+    return apply
 
 
 def _reflected(op: Callable) -> Callable:
@@ -89,21 +81,21 @@ class Counted(float):
     __slots__ = ()
     __array_ufunc__ = None  # numpy scalars defer to the reflected operators below
 
-    __add__ = _arith(float.__add__, operator.add)
-    __radd__ = _arith(float.__radd__, _reflected(operator.add))
-    __sub__ = _arith(float.__sub__, operator.sub)
-    __rsub__ = _arith(float.__rsub__, _reflected(operator.sub))
-    __mul__ = _arith(float.__mul__, operator.mul)
-    __rmul__ = _arith(float.__rmul__, _reflected(operator.mul))
-    __truediv__ = _arith(float.__truediv__, operator.truediv)
-    __rtruediv__ = _arith(float.__rtruediv__, _reflected(operator.truediv))
-    __pow__ = _arith(float.__pow__, operator.pow)
-    __lt__ = _compare(float.__lt__, operator.lt)
-    __le__ = _compare(float.__le__, operator.le)
-    __gt__ = _compare(float.__gt__, operator.gt)
-    __ge__ = _compare(float.__ge__, operator.ge)
-    __eq__ = _compare(float.__eq__, operator.eq)
-    __ne__ = _compare(float.__ne__, operator.ne)
+    __add__ = _operator(float.__add__, operator.add)
+    __radd__ = _operator(float.__radd__, _reflected(operator.add))
+    __sub__ = _operator(float.__sub__, operator.sub)
+    __rsub__ = _operator(float.__rsub__, _reflected(operator.sub))
+    __mul__ = _operator(float.__mul__, operator.mul)
+    __rmul__ = _operator(float.__rmul__, _reflected(operator.mul))
+    __truediv__ = _operator(float.__truediv__, operator.truediv)
+    __rtruediv__ = _operator(float.__rtruediv__, _reflected(operator.truediv))
+    __pow__ = _operator(float.__pow__, operator.pow)
+    __lt__ = _operator(float.__lt__, operator.lt, counts=False)
+    __le__ = _operator(float.__le__, operator.le, counts=False)
+    __gt__ = _operator(float.__gt__, operator.gt, counts=False)
+    __ge__ = _operator(float.__ge__, operator.ge, counts=False)
+    __eq__ = _operator(float.__eq__, operator.eq, counts=False)
+    __ne__ = _operator(float.__ne__, operator.ne, counts=False)
     __hash__ = float.__hash__
 
     def __neg__(self) -> Counted:
@@ -191,25 +183,25 @@ class _Linalg:
         raise NotImplementedError(f"numpy.linalg.{name} is not counted (bench flops)")
 
 
+def _constructor(make: Callable, fill: float) -> Callable:
+    """``make(shape, dtype)`` (``numpy.empty``, ``zeros``, ``ones``), float arrays born as
+    object arrays of ``Counted(fill)``."""
+
+    def create(shape, dtype=None):
+        return np.full(shape, Counted(fill), dtype=object) if _floats(dtype) else make(
+            shape, dtype)
+
+    return create
+
+
 class _Numpy:
     """``numpy`` for the replay: float arrays are born as :class:`Counted` object arrays."""
 
     linalg = _Linalg()
 
-    @staticmethod
-    def empty(shape, dtype=None):
-        return np.full(shape, Counted(0.0), dtype=object) if _floats(dtype) else np.empty(
-            shape, dtype)
-
-    @staticmethod
-    def zeros(shape, dtype=None):
-        return np.full(shape, Counted(0.0), dtype=object) if _floats(dtype) else np.zeros(
-            shape, dtype)
-
-    @staticmethod
-    def ones(shape, dtype=None):
-        return np.full(shape, Counted(1.0), dtype=object) if _floats(dtype) else np.ones(
-            shape, dtype)
+    empty = staticmethod(_constructor(np.empty, 0.0))
+    zeros = staticmethod(_constructor(np.zeros, 0.0))
+    ones = staticmethod(_constructor(np.ones, 1.0))
 
     @staticmethod
     def full(shape, value, dtype=None):
@@ -290,6 +282,10 @@ def counting() -> Iterator[None]:
         yield
 
 
+def _copied(args: tuple) -> tuple:
+    return tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
+
+
 @dataclass(frozen=True)
 class KernelCall:
     """One kernel call a library call made from Python: the kernel, its qualified name
@@ -301,13 +297,12 @@ class KernelCall:
 
     def fresh_args(self) -> tuple:
         """A copy of the arguments (kernels may write into them)."""
-        return tuple(a.copy() if isinstance(a, np.ndarray) else a for a in self.args)
+        return _copied(self.args)
 
 
 def _recorder(calls: list[KernelCall], name: str, disp: CPUDispatcher) -> Callable:
     def recorded(*args):
-        calls.append(KernelCall(disp, name, tuple(
-            a.copy() if isinstance(a, np.ndarray) else a for a in args)))
+        calls.append(KernelCall(disp, name, _copied(args)))
         return disp(*args)
 
     return recorded
