@@ -8,6 +8,7 @@ import pytest
 
 from ctrqp.mechanics import core, torsion
 from ctrqp.mechanics.stages import MAX_ITER, TOLERANCE
+from ctrqp.robot import preset
 
 
 @pytest.fixture(scope="module")
@@ -69,3 +70,65 @@ def test_reduced_solutions_solve_the_full_problem(robot, samples):
             same += np.max(np.abs(cold[0] - full[0])) <= 1e-8
     assert accepted >= 0.9 * len(twisted)
     assert same >= 0.9 * both
+
+
+@pytest.mark.parametrize("name", ["paper", "four_tube"])
+def test_untwisted_segments_step_as_the_tableau(name):
+    """Segments with at most one curved tube are advanced without the tableau
+    (``integrate`` without ``jacobian``); with ``jacobian`` every segment goes through the
+    tableau. The states, their columns along ``u_z(0)`` and the Jacobi nodes agree to
+    round-off (the field is constant there), the frames to the tableau's discretisation."""
+    robot = preset(name)
+    tp, n = robot.tube_table, robot.n
+    rng = np.random.default_rng(5)
+    checked = 0
+    while checked < 20:
+        q = robot.random_q(rng)
+        curved, nominal = core.layout(tp, q)[3:]
+        if not torsion.twisted(curved) or np.min(nominal) <= 0.0:
+            continue
+        uz = rng.normal(0.0, 3.0, n)
+        x, frame, nodes = torsion.integrate(tp, q, uz, robot.max_step, True, False)
+        xt, ft, nt = torsion.integrate(tp, q, uz, robot.max_step, True, True)
+        assert np.allclose(x, xt[:, :1 + n], rtol=0, atol=1e-12 * max(1.0, np.abs(x).max()))
+        assert nodes.shape == nt.shape
+        assert np.allclose(nodes, nt, rtol=0, atol=1e-12 * max(1.0, np.abs(nodes).max()))
+        assert np.max(np.abs(frame[:, 0] - ft[:, 0])) <= 1e-9
+        checked += 1
+
+
+@pytest.mark.parametrize("a, w, theta0, theta1, length", [
+    (8.0, 3.0, 0.4, 1.3, 0.06),     # bent and twisted
+    (0.5, 0.3, -2.0, -2.004, 0.05),  # a rotation angle below SERIES_BELOW
+    (0.0, 4.0, 0.0, 0.0, 0.08),     # no tube curved: twist alone
+    (0.0, 0.0, 0.0, 0.0, 0.03),     # straight
+    (12.0, -20.0, 2.0, 0.9, 0.1),
+])
+def test_helix_is_the_frame_equation_solved(a, w, theta0, theta1, length):
+    """:func:`~ctrqp.mechanics.reduced_frame.helix` against SciPy's DOP853 at rtol 1e-12 on
+    ``R' = R u^``, ``p' = R e3`` with ``u = (a cos theta, a sin theta, u_1z)``, ``theta``
+    linear and ``u_1z = w - theta'``."""
+    from scipy.integrate import solve_ivp
+
+    from ctrqp.mechanics.reduced_frame import helix
+
+    rate = (theta1 - theta0) / length
+    u1z = w - rate
+    c, s = np.cos(0.7), np.sin(0.7)
+    R0 = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ np.array(
+        [[1.0, 0.0, 0.0], [0.0, np.cos(0.3), -np.sin(0.3)], [0.0, np.sin(0.3), np.cos(0.3)]])
+    p0 = np.array([0.01, -0.02, 0.05])
+
+    def field(t, y):
+        R = y[:9].reshape(3, 3)
+        th = theta0 + rate * t
+        u = np.array([a * np.cos(th), a * np.sin(th), u1z])
+        hat = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+        return np.r_[(R @ hat).ravel(), R[:, 2]]
+
+    ref = solve_ivp(field, (0.0, length), np.r_[R0.ravel(), p0], method="DOP853",
+                    rtol=1e-12, atol=1e-14).y[:, -1]
+    F = np.r_[R0.ravel(), p0][:, None].copy()
+    helix(F, theta0, theta1, a, w, length)
+    assert np.max(np.abs(F[:9, 0] - ref[:9])) <= 1e-11
+    assert np.max(np.abs(F[9:, 0] - ref[9:])) <= 1e-12

@@ -97,7 +97,7 @@ def test_twisted_rows_are_the_cold_solves(name):
     frames = twisted_rows(tp, qs, twisted, robot.max_step, TOLERANCE, MAX_ITER, 20,
                           MAX_PHASE_STEP, 8, False)
     assert np.array_equal(frames[0], done) and frames[3].size == 0
-    assert np.allclose(frames[1], tips, rtol=0, atol=1e-14)
+    assert np.allclose(frames[1], tips, rtol=0, atol=1e-10)  # helices against the tableau
     assert not np.any(done & ~twisted) and done.sum() >= 0.8 * twisted.sum()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -21,9 +21,9 @@ frame -- and its columns along ``q`` for ``J`` --, and its Jacobi test, which ha
 test's index); rows that the reduced problem does not solve or finds no stable equilibrium
 for go on to the full model. Those rows agree with the cold solve to its integration error
 or its tolerance, not bit for bit: on random samples of the paper robot the closed-form tips
-within 1.9e-11 m and frames within 2.8e-10, the reduced ones within 1.0e-12 m and 1.5e-11,
-``J`` within 5.4e-11 relative (2.1e-9 on the two-tube robot); tested to 1e-10 m, 1e-9 and
-1e-8.
+within 1.9e-11 m and frames within 2.8e-10, the reduced ones (helices on their segments with
+one curved tube or none) within 2.6e-11 m and 3.6e-10 (``Samples(robot, 2000, 0)``), ``J``
+within 5.4e-11 relative (2.1e-9 on the two-tube robot); tested to 1e-10 m, 1e-9 and 1e-8.
 
 Starts (``start``):
 

@@ -20,7 +20,12 @@ from numba import njit
 
 from ctrqp.mechanics.jets import FASTMATH
 
-__all__ = ["add_length_terms", "frame_rhs", "initial", "length_columns", "record_nodes"]
+__all__ = ["add_length_terms", "frame_rhs", "helix", "initial", "length_columns",
+           "record_nodes"]
+
+SERIES_BELOW = 0.1
+"""Rotation angles (rad) below which :func:`helix` takes its coefficients from their Taylor
+series (to the angle^8 or angle^10 term: relative error below 1e-16), not from sin and cos."""
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -124,3 +129,56 @@ def record_nodes(tp, present, x, nodes, j):
                 nodes[j, 0, i, k] = nodes[j - 1, 0, i, k]
         for i in range(n):
             nodes[j, 1, i, k] = tp[i, 1] * x[n - 1 + i, 1 + k]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _rotate_z(R, theta):
+    """``R R_z(theta)`` (3 x 3)."""
+    c, s = math.cos(theta), math.sin(theta)
+    out = np.empty((3, 3))
+    for r in range(3):
+        out[r, 0] = c * R[r, 0] + s * R[r, 1]
+        out[r, 1] = c * R[r, 1] - s * R[r, 0]
+        out[r, 2] = R[r, 2]
+    return out
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def helix(F, theta0, theta1, a, w, length):
+    """Advance the frame value ``F[:, 0] = [R (row-major), p]`` of tube 1 along a segment of
+    arc length ``length`` whose bending is ``a [cos theta, sin theta]`` in tube 1's frame, the
+    angle ``theta`` of the curved tube going linearly from ``theta0`` to ``theta1``, that tube
+    twisting at ``w``: in the curved tube's frame ``R_1 R_z(theta)`` the body twist ``v = (a,
+    0, w)`` is constant, so ``R_i(l) = R_i(0) exp(l v^)``, ``p(l) = p(0) + R_i(0) int_0^l
+    exp(sigma v^) e3 d sigma`` (Rodrigues' formula and its integral) and ``R_1(l) = R_i(l)
+    R_z(-theta1)``."""
+    R = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            R[r, c] = F[3 * r + c, 0]
+    Ri = _rotate_z(R, theta0)
+    k = math.sqrt(a * a + w * w)
+    t = k * length
+    if t < SERIES_BELOW:  # sin(t)/k, (1 - cos t)/k^2, (t - sin t)/k^3 by their series
+        t2 = t * t
+        A = length * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0 * (
+            1.0 - t2 / 72.0 * (1.0 - t2 / 110.0)))))
+        B = length * length * (0.5 - t2 / 24.0 * (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0 * (
+            1.0 - t2 / 90.0))))
+        C = length ** 3 * (1.0 / 6.0 - t2 / 120.0 * (1.0 - t2 / 42.0 * (1.0 - t2 / 72.0 * (
+            1.0 - t2 / 110.0))))
+    else:
+        sn = math.sin(t)
+        A, B, C = sn / k, (1.0 - math.cos(t)) / (k * k), (t - sn) / (k * k * k)
+    # exp(l v^) = I + A v^ + B v^2; the chord int exp(sigma v^) e3 = (C a w, -B a, l - C a^2)
+    E = np.empty((3, 3))
+    E[0, 0], E[0, 1], E[0, 2] = 1.0 - B * w * w, -A * w, B * a * w
+    E[1, 0], E[1, 1], E[1, 2] = A * w, 1.0 - B * (a * a + w * w), -A * a
+    E[2, 0], E[2, 1], E[2, 2] = B * a * w, A * a, 1.0 - B * a * a
+    chord = (C * a * w, -B * a, length - C * a * a)
+    for r in range(3):
+        F[9 + r, 0] += Ri[r, 0] * chord[0] + Ri[r, 1] * chord[1] + Ri[r, 2] * chord[2]
+    end = _rotate_z(Ri @ E, -theta1)
+    for r in range(3):
+        for c in range(3):
+            F[3 * r + c, 0] = end[r, c]

@@ -14,11 +14,13 @@ with ``n`` unknowns ``u_iz(0)`` and the conditions ``u_iz(s_e,i) = 0``. At a sol
 total torque ``sum G J_i u_iz`` vanishes along the robot and the full model's bending
 moment stays zero, so ``y_u(0) = [u_z(0), 0, 0]`` solves the full boundary problem too
 (to its discretisation, which is the same here: the same segments, steps and tableau
-:data:`~ctrqp.mechanics.core.TABLEAU`). :func:`solve` solves this small problem by damped
-Newton (:func:`predict`; ``2n - 1`` states and ``n`` tangent columns in place of ``13 + 2n``
-states with ``n + 2`` columns), from zero and then from the starts of a torsion sweep
-(:data:`SWEEP`): the full Newton of :mod:`ctrqp.mechanics.stages` then starts from its
-solution and usually accepts it without an iteration.
+:data:`~ctrqp.mechanics.core.TABLEAU`; on a segment with at most one curved tube the field is
+constant, ``u_z' = 0``, and :func:`integrate` takes its steps without the tableau: the same
+states to round-off, one addition per step in place of seven stages). :func:`solve` solves
+this small problem by damped Newton (:func:`predict`; ``2n - 1`` states and ``n`` tangent
+columns in place of ``13 + 2n`` states with ``n + 2`` columns), from zero and then from the
+starts of a torsion sweep (:data:`SWEEP`): the full Newton of :mod:`ctrqp.mechanics.stages`
+then starts from its solution and usually accepts it without an iteration.
 
 Where no two curved sections overlap (:func:`twisted` is false) nothing twists: ``u_z = 0``,
 ``theta_i = alpha_i - alpha_1``, the start is ``y_u(0) = 0`` without an integration, and the
@@ -128,6 +130,41 @@ def _combine(y, k, h, W, row, count, out):
 
 
 @njit(cache=True, fastmath=FASTMATH)
+def _untwisted_segment(tp, present, co, length, nsteps, x, F, nodes, j):
+    """Advance ``x`` (and, with ``record``, the frame ``F`` and the nodes from ``j``) over a
+    segment of coefficients ``co`` where at most one tube is curved, without the tableau;
+    returns the next node. There ``u_z' = 0`` (``u_iy = 0`` for the curved tube, ``kappa_i = 0``
+    for the others) and the angles turn at the constant rates ``u_iz - u_1z`` (``psi_1`` at
+    ``u_1z``), so each of the ``nsteps`` steps adds ``h length f`` exactly as the tableau would
+    (to round-off), and the frame is a helix (:func:`~ctrqp.mechanics.reduced_frame.helix`:
+    exact, where the tableau has its discretisation error)."""
+    n = co.shape[1]
+    d = np.zeros(x.shape)
+    for k in range(x.shape[1]):
+        for i in range(1, n):
+            d[i - 1, k] = co[2, i] * (x[n - 1 + i, k] - x[n - 1, k])
+        if x.shape[0] == 2 * n:
+            d[2 * n - 1, k] = co[2, 0] * x[n - 1, k]
+    bent = 0
+    for i in range(n):
+        if co[0, i] != 0.0:
+            bent = i
+    theta0 = x[bent - 1, 0] if bent > 0 else 0.0
+    h = 1.0 / nsteps
+    for _ in range(nsteps):
+        for r in range(x.shape[0]):
+            for k in range(x.shape[1]):
+                x[r, k] += h * d[r, k]
+        if F.shape[0] > 0:
+            reduced_frame.record_nodes(tp, present, x, nodes, j)
+            j += 1
+    if F.shape[0] > 0:
+        theta1 = x[bent - 1, 0] if bent > 0 else 0.0
+        reduced_frame.helix(F, theta0, theta1, co[0, bent], x[n - 1 + bent, 0], length)
+    return j
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def integrate(tp, q, uz, max_step, record, jacobian, tangent=True):
     """The reduced problem from ``u_z(0) = uz`` on the full model's grid and tableau:
     ``(x, frame, nodes)``, ``x`` the states at the tip (rows of :func:`_rhs`, columns value
@@ -161,6 +198,9 @@ def integrate(tp, q, uz, max_step, record, jacobian, tangent=True):
         nsteps = core.steps_of(tp, nominal, curved, g, max_step)
         h = 1.0 / nsteps
         _coefficients(tp, present, curved, g, nominal[g], co)
+        if not jacobian and not twisted(curved[g:g + 1]):
+            j = _untwisted_segment(tp, present[g], co, nominal[g], nsteps, x, F, nodes, j)
+            continue
         if jacobian:
             reduced_frame.length_columns(n, s_dep[g], e_dep[g], nominal[g], dl)
         for _ in range(nsteps):

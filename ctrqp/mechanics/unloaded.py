@@ -4,7 +4,9 @@
 With no load the reduced solution is the full model's equilibrium (to its discretisation,
 the same grid and tableau), so a map of the tip frame needs only the reduced Newton and one
 more reduced integration that carries the frame (:func:`ctrqp.mechanics.torsion.integrate`
-with ``record``). Its stability needs no full integration either:
+with ``record``: on the segments with at most one curved tube the frame is a helix in closed
+form, :func:`~ctrqp.mechanics.reduced_frame.helix`, elsewhere the tableau's). Its stability
+needs no full integration either:
 
 * the energy of the unloaded robot depends on the backbone frame only through the bending
   ``u_1xy``, which enters pointwise; a variation ``eta`` of the frame with ``eta(0) = 0``
