@@ -251,6 +251,36 @@ def test_an_engine_passed_in_is_reused_and_left_open(robot):
     _assert_same(first, second)
 
 
+def test_workers_load_on_first_use_what_their_warm_up_rows_did_not_need(robot):
+    """An engine started on an unloaded tip map (its first rows load only the reduced
+    problem's kernels) runs a loaded J map next, its workers loading the full model then;
+    an engine whose :meth:`map` is called without a start warms up on its own rows."""
+    from ctrqp.batch.engines import Job, run_part
+
+    rows = cb.Samples(robot, 2 * SEGMENT, seed=8)
+    w = np.array([0.0, 0.02, -0.05, 0.0, 0.0, 0.0])
+    loaded = cb.Samples(robot, 2 * SEGMENT, seed=9, wrench=w)
+    ref = cb.evaluate(robot, loaded, quantities=("tip", "J"), engine="serial",
+                      progress=False, chunk=SEGMENT)
+    engine = LocalEngine(2)
+    try:
+        cb.evaluate(robot, rows, engine=engine, progress=False, chunk=SEGMENT)
+        out = cb.evaluate(robot, loaded, quantities=("tip", "J"), engine=engine,
+                          progress=False, chunk=SEGMENT)
+    finally:
+        engine.close()
+    _assert_same(ref, out)
+    job = Job(robot, ("tip",), {}, "cold", False)
+    parts = [loaded.block(0, SEGMENT), loaded.block(SEGMENT, 2 * SEGMENT)]
+    engine = LocalEngine(2)
+    try:
+        got = dict(engine.map(job, parts))
+    finally:
+        engine.close()
+    for k, part in enumerate(parts):
+        _assert_same(run_part(job, part)[1], got[k][1])
+
+
 def test_statuses_are_documented():
     assert len(st.STATUS_NAMES) == st.NOT_RUN + 1
     for name in st.STATUS_NAMES:

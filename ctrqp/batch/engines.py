@@ -6,13 +6,14 @@ An engine's :meth:`map` takes the shared :class:`Job` and the chunk parts and yi
 (at most :data:`RETRIES` times), and a part that finished is never yielded twice.
 
 Local processes run one thread each (``NUMBA_NUM_THREADS`` and the BLAS thread counts set to 1
-in their environment) and solve one configuration before the first chunk. They are forked from
-this process where that is safe -- on Linux, while this process runs a single thread (no
+in their environment) and evaluate the job's first rows
+(:data:`~ctrqp.batch.runner.WARM_ROWS`) before the first chunk. They are forked from this
+process where that is safe -- on Linux, while this process runs a single thread (no
 progress-bar monitor, Dask client or notebook kernel threads whose locks a child could
-inherit held) -- after it has loaded the kernels the job needs, so that they start with
-everything imported and loaded; otherwise they are started with the ``spawn`` method and load
-the kernels from the shared on-disk cache (about a second each). See
-:data:`START_METHODS`.
+inherit held) -- after it has evaluated those rows, so that they start with the kernels
+those rows need imported and loaded (other kernels are loaded where rows need them);
+otherwise they are started with the ``spawn`` method and load the kernels from the shared
+on-disk cache (about a second each). See :data:`START_METHODS`.
 """
 
 from __future__ import annotations
@@ -104,10 +105,16 @@ def run_part(job: Job, part) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     return block.index, arrays
 
 
-def warm_worker(job: Job) -> int:
-    """Load (or compile) the kernels ``job`` uses -- a cold and a warm solve, the derivative
-    passes of its order, its quantities on a few random rows with and without a load -- and
-    return the pid."""
+def warm_worker(job: Job, sample: Block | None = None) -> int:
+    """Load (or compile) the kernels ``job`` uses and return the pid: those that the rows
+    ``sample`` (a few of the job's own) need -- a kernel that other rows need is loaded where
+    they come --, or without ``sample`` a cold and a warm solve, the derivative passes of its
+    order and its quantities on a few random rows with and without a load."""
+    if sample is not None:
+        evaluate_chunk(job.robot, sample.qs, sample.wrenches, job.quantities,
+                       directions=job.directions, chain_starts=sample.chain_starts,
+                       start=job.start)
+        return os.getpid()
     from ctrqp.derivatives import kinematics_at
     from ctrqp.mechanics.shooting import solve_shape
 
@@ -212,22 +219,24 @@ class LocalEngine:
         self.pool: cf.ProcessPoolExecutor | None = None
         self.started: set[int] = set()
 
-    def start(self, job: Job) -> None:
+    def start(self, job: Job, sample: Block | None = None) -> None:
         """Start the workers for ``job`` now (before this process starts other threads, e.g.
-        a progress bar's, so that they can be forked)."""
-        self._start(job)
+        a progress bar's, so that they can be forked), loading the kernels on the rows
+        ``sample`` (:func:`warm_worker`)."""
+        self._start(job, sample)
 
-    def _start(self, job: Job) -> cf.ProcessPoolExecutor:
+    def _start(self, job: Job, sample: Block | None = None) -> cf.ProcessPoolExecutor:
         if self.pool is None:
             before = {p.pid or 0 for p in multiprocessing.active_children()}
             self.method = start_method(self.start_method)
             if self.method == "fork":
-                warm_worker(job)  # the children inherit the loaded kernels
+                warm_worker(job, sample)  # the children inherit the loaded kernels
             with worker_env():
                 self.pool = cf.ProcessPoolExecutor(
                     self.workers, mp_context=multiprocessing.get_context(self.method),
                     initializer=ignore_interrupts)
-                warm = [self.pool.submit(warm_worker, job) for _ in range(self.workers)]
+                warm = [self.pool.submit(warm_worker, job, sample)
+                        for _ in range(self.workers)]
             try:
                 for fut in warm:
                     fut.result()

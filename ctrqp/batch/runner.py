@@ -26,10 +26,15 @@ from ctrqp.batch.status import STATUS_NAMES
 from ctrqp.errors import BatchError, BatchInterrupted
 from ctrqp.robot import Robot
 
-__all__ = ["CHUNK_SECONDS", "chunk_size", "evaluate", "resolve_engine", "stream"]
+__all__ = ["CHUNK_SECONDS", "WARM_ROWS", "chunk_size", "evaluate", "resolve_engine", "stream"]
 
 CHUNK_SECONDS = 0.5
 """Work per chunk aimed at by the default chunk size (s, on one core)."""
+
+WARM_ROWS = 8
+"""The first rows of a map, on which the local workers load their kernels before the first
+chunk (:func:`~ctrqp.batch.engines.warm_worker`): only what such rows need is loaded up
+front (a tip map of unloaded rows does not load the full model's solver)."""
 
 Progress = bool | Callable[[int, int], None]
 
@@ -122,7 +127,8 @@ def _run(robot: Robot, rows, job: Job, sink, engine, chunk: int | None, progress
             print(f"ctrqp: Dask dashboard at {dashboard}", file=sys.stderr)
         start = getattr(eng, "start", None)
         if start is not None:  # workers first, then the progress bar (see LocalEngine)
-            start(job)
+            start(job, rows.block(0, min(rows.size, WARM_ROWS), job.ordered) if rows.size
+                  else None)
         described = eng.describe()
         update = _bar(progress, rows.size, "batch")
         seen: set[int] = set()
