@@ -123,7 +123,9 @@ def warm_worker(job: Job, sample: Block | None = None) -> int:
     rng = np.random.default_rng(0)
     q = robot.random_q(rng)
     shape = solve_shape(robot, q, check_stability=False)
-    solve_shape(robot, q + 1e-3, guess=shape, check_stability=False)
+    turned = q.copy()
+    turned[0::2] += 1e-3  # the rotations only: any q inside stays inside
+    solve_shape(robot, turned, guess=shape, check_stability=False)
     if order >= FIRST:
         kinematics_at(shape, hessians=order == SECOND)
     qs = np.array([robot.random_q(rng) for _ in range(4)])
