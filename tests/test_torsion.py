@@ -97,6 +97,59 @@ def test_untwisted_segments_step_as_the_tableau(name):
         checked += 1
 
 
+def _reduced_field(tp, present, curved):
+    """The reduced problem with the frame (module notes of ``torsion`` and ``reduced_frame``)
+    on one segment, in arc length: ``[theta_2..theta_n, u_1z..u_nz, psi_1, R, p]``."""
+    n = tp.shape[0]
+    K = tp[present, 0].sum()
+
+    def field(_, y):
+        theta = np.r_[0.0, y[:n - 1]]
+        uz = y[n - 1:2 * n - 1]
+        R = y[2 * n:2 * n + 9].reshape(3, 3)
+        w = np.where(curved, tp[:, 0] * tp[:, 2] / K, 0.0)
+        ux, uy = np.sum(w * np.cos(theta)), np.sum(w * np.sin(theta))
+        uiy = -np.sin(theta) * ux + np.cos(theta) * uy
+        duz = np.where(curved, -tp[:, 2] * tp[:, 0] / tp[:, 1] * uiy, 0.0)
+        dtheta = np.where(present, uz - uz[0], 0.0)[1:]
+        hat = np.array([[0.0, -uz[0], uy], [uz[0], 0.0, -ux], [-uy, ux, 0.0]])
+        return np.r_[dtheta, duz, uz[0], (R @ hat).ravel(), R[:, 2]]
+
+    return field
+
+
+@pytest.mark.parametrize("name", ["paper", "four_tube"])
+def test_reduced_integration_solves_the_reduced_problem(name):
+    """``integrate`` without ``jacobian`` (the tableau where two curved tubes overlap, the
+    constant field and the helix elsewhere) against SciPy's DOP853 at rtol 1e-12 on the
+    reduced problem with the frame, segment by segment, from arbitrary ``u_z(0)``: states
+    and frame within the tableau's discretisation error."""
+    from scipy.integrate import solve_ivp
+
+    from ctrqp.mechanics.reduced_frame import initial
+
+    robot = preset(name)
+    tp, n = robot.tube_table, robot.n
+    rng = np.random.default_rng(5)
+    checked = 0
+    while checked < 8:
+        q = robot.random_q(rng)
+        _, _, present, curved, nominal = core.layout(tp, q)
+        if not torsion.twisted(curved):
+            continue
+        uz = rng.normal(0.0, 3.0, n)
+        x, frame, _ = torsion.integrate(tp, q, uz, robot.max_step, True, False)
+        x0, F0 = initial(tp, q, uz, True, False)
+        y = np.r_[x0[:, 0], F0[:, 0]]
+        for g in range(nominal.shape[0]):
+            if nominal[g] > 0.0:
+                y = solve_ivp(_reduced_field(tp, present[g], curved[g]), (0.0, nominal[g]), y,
+                              method="DOP853", rtol=1e-12, atol=1e-14).y[:, -1]
+        assert np.max(np.abs(x[:, 0] - y[:2 * n])) <= 1e-9 * max(1.0, np.abs(y[:2 * n]).max())
+        assert np.max(np.abs(frame[:, 0] - y[2 * n:])) <= 1e-9
+        checked += 1
+
+
 @pytest.mark.parametrize("a, w, theta0, theta1, length", [
     (8.0, 3.0, 0.4, 1.3, 0.06),     # bent and twisted
     (0.5, 0.3, -2.0, -2.004, 0.05),  # a rotation angle below SERIES_BELOW
