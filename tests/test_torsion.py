@@ -72,6 +72,19 @@ def test_reduced_solutions_solve_the_full_problem(robot, samples):
     assert same >= 0.9 * both
 
 
+def _twisted_cases(robot, count):
+    """``count`` pairs ``(q, u_z(0))``: random twisted configurations with segments of
+    positive length, arbitrary torsion."""
+    rng = np.random.default_rng(5)
+    found = 0
+    while found < count:
+        q = robot.random_q(rng)
+        curved, nominal = core.layout(robot.tube_table, q)[3:]
+        if torsion.twisted(curved) and np.min(nominal) > 0.0:
+            found += 1
+            yield q, rng.normal(0.0, 3.0, robot.n)
+
+
 @pytest.mark.parametrize("name", ["paper", "four_tube"])
 def test_untwisted_segments_step_as_the_tableau(name):
     """Segments with at most one curved tube are advanced without the tableau
@@ -80,21 +93,13 @@ def test_untwisted_segments_step_as_the_tableau(name):
     round-off (the field is constant there), the frames to the tableau's discretisation."""
     robot = preset(name)
     tp, n = robot.tube_table, robot.n
-    rng = np.random.default_rng(5)
-    checked = 0
-    while checked < 20:
-        q = robot.random_q(rng)
-        curved, nominal = core.layout(tp, q)[3:]
-        if not torsion.twisted(curved) or np.min(nominal) <= 0.0:
-            continue
-        uz = rng.normal(0.0, 3.0, n)
+    for q, uz in _twisted_cases(robot, 20):
         x, frame, nodes = torsion.integrate(tp, q, uz, robot.max_step, True, False)
         xt, ft, nt = torsion.integrate(tp, q, uz, robot.max_step, True, True)
         assert np.allclose(x, xt[:, :1 + n], rtol=0, atol=1e-12 * max(1.0, np.abs(x).max()))
         assert nodes.shape == nt.shape
         assert np.allclose(nodes, nt, rtol=0, atol=1e-12 * max(1.0, np.abs(nodes).max()))
         assert np.max(np.abs(frame[:, 0] - ft[:, 0])) <= 1e-9
-        checked += 1
 
 
 def _reduced_field(tp, present, curved):
@@ -130,14 +135,8 @@ def test_reduced_integration_solves_the_reduced_problem(name):
 
     robot = preset(name)
     tp, n = robot.tube_table, robot.n
-    rng = np.random.default_rng(5)
-    checked = 0
-    while checked < 8:
-        q = robot.random_q(rng)
-        _, _, present, curved, nominal = core.layout(tp, q)
-        if not torsion.twisted(curved):
-            continue
-        uz = rng.normal(0.0, 3.0, n)
+    for q, uz in _twisted_cases(robot, 8):
+        present, curved, nominal = core.layout(tp, q)[2:]
         x, frame, _ = torsion.integrate(tp, q, uz, robot.max_step, True, False)
         x0, F0 = initial(tp, q, uz, True, False)
         y = np.r_[x0[:, 0], F0[:, 0]]
@@ -147,7 +146,6 @@ def test_reduced_integration_solves_the_reduced_problem(name):
                               method="DOP853", rtol=1e-12, atol=1e-14).y[:, -1]
         assert np.max(np.abs(x[:, 0] - y[:2 * n])) <= 1e-9 * max(1.0, np.abs(y[:2 * n]).max())
         assert np.max(np.abs(frame[:, 0] - y[2 * n:])) <= 1e-9
-        checked += 1
 
 
 @pytest.mark.parametrize("a, w, theta0, theta1, length", [
