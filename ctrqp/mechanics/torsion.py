@@ -173,8 +173,12 @@ def integrate(tp, q, uz, max_step, record, jacobian, tangent=True):
     and every step (:func:`~ctrqp.mechanics.reduced_frame.record_nodes`); else those are empty
     (see :mod:`ctrqp.mechanics.reduced_frame`). The frame has the columns of ``x`` with
     ``jacobian``, else its value only; ``jacobian`` needs ``record`` and segments of
-    positive length. Without ``tangent`` (then neither ``record`` nor ``jacobian``) ``x`` has
-    the value column alone: the same values, bit for bit (tested)."""
+    positive length. Without ``jacobian``, segments with at most one curved tube are taken by
+    :func:`_untwisted_segment`; with it every segment goes through the tableau, so that the
+    columns along ``q`` (``J``) have the full model's discretisation (the exact helix moved
+    ``J`` by up to 9e-9 relative from ``robot.kinematics``), and the states are the same to
+    round-off (tested). Without ``tangent`` (then neither ``record`` nor ``jacobian``) ``x``
+    has the value column alone: the same values, bit for bit (tested)."""
     n = tp.shape[0]
     A, bw = core.TABLEAU
     stages = bw.shape[1]
@@ -264,9 +268,10 @@ def predict(tp, q, uz0, max_step, tol, max_iter, max_halvings, record_below=0.0,
     ``|b|^2``, as :func:`~ctrqp.mechanics.core.newton`): ``(u_z(0), converged, x, frame, nodes,
     recorded)``, the arrays of :func:`integrate` at the last point accepted. A full step from
     a residual below ``record_below`` (1/m; where the next point is likely the solution) is
-    integrated with ``record`` (and ``jacobian``), which changes no value: ``recorded`` says
-    whether the arrays returned carry them. Trials shorter than :data:`VALUES_BELOW` of the
-    Newton step integrate the values alone (the same bits)."""
+    integrated with ``record`` (and ``jacobian``), which changes no value (with ``jacobian``,
+    none but round-off: see :func:`integrate`): ``recorded`` says whether the arrays returned
+    carry them. Trials shorter than :data:`VALUES_BELOW` of the Newton step integrate the
+    values alone (the same bits)."""
     uz = uz0.copy()
     b, B, x, F, nodes = _evaluate(tp, q, uz, max_step, False, False)
     recorded = False
