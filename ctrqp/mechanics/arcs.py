@@ -26,6 +26,7 @@ from numba import njit
 
 from ctrqp.mechanics import core, torsion
 from ctrqp.mechanics.jets import FASTMATH
+from ctrqp.mechanics.reduced_frame import constant_twist
 
 __all__ = ["torsion_free_arc", "untwisted_jacobians", "untwisted_poses"]
 
@@ -33,22 +34,11 @@ __all__ = ["torsion_free_arc", "untwisted_jacobians", "untwisted_poses"]
 @njit(cache=True, fastmath=FASTMATH)
 def torsion_free_arc(R, p, ux, uy, length):
     """Advance the frame ``(R, p)`` in place along an arc of constant bending ``(ux, uy, 0)``
-    (body frame) and arc length ``length``: ``p += R d``, ``R = R exp(length u^)``."""
-    k = math.hypot(ux, uy)
-    if k * length == 0.0:
-        for r in range(3):
-            p[r] += length * R[r, 2]
-        return
-    ax, ay = ux / k, uy / k
-    sn, cs = math.sin(k * length), math.cos(k * length)
-    d0, d1, d2 = ay * (1.0 - cs) / k, -ax * (1.0 - cs) / k, sn / k
-    # exp(t a^) for a = (ax, ay, 0): I + sin a^ + (1 - cos) a^2
-    E = np.empty((3, 3))
-    E[0, 0], E[0, 1], E[0, 2] = 1.0 - (1.0 - cs) * ay * ay, (1.0 - cs) * ax * ay, sn * ay
-    E[1, 0], E[1, 1], E[1, 2] = (1.0 - cs) * ax * ay, 1.0 - (1.0 - cs) * ax * ax, -sn * ax
-    E[2, 0], E[2, 1], E[2, 2] = -sn * ay, sn * ax, cs
+    (body frame) and arc length ``length``: ``p += R chord``, ``R = R exp(length u^)``
+    (:func:`~ctrqp.mechanics.reduced_frame.constant_twist`)."""
+    E, chord = constant_twist(ux, uy, 0.0, length)
     for r in range(3):
-        p[r] += R[r, 0] * d0 + R[r, 1] * d1 + R[r, 2] * d2
+        p[r] += R[r, 0] * chord[0] + R[r, 1] * chord[1] + R[r, 2] * chord[2]
     R[:] = R @ E
 
 

@@ -20,11 +20,11 @@ from numba import njit
 
 from ctrqp.mechanics.jets import FASTMATH
 
-__all__ = ["add_length_terms", "frame_rhs", "helix", "initial", "length_columns",
-           "record_nodes"]
+__all__ = ["SERIES_BELOW", "add_length_terms", "constant_twist", "frame_rhs", "helix",
+           "initial", "length_columns", "record_nodes"]
 
 SERIES_BELOW = 0.1
-"""Rotation angles (rad) below which :func:`helix` takes its coefficients from their Taylor
+"""Rotation angles (rad) below which :func:`constant_twist` takes its coefficients from their Taylor
 series (to the angle^8 or angle^10 term: relative error below 1e-16), not from sin and cos."""
 
 
@@ -144,22 +144,15 @@ def _rotate_z(R, theta):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def helix(F, theta0, theta1, a, w, length):
-    """Advance the frame value ``F[:, 0] = [R (row-major), p]`` of tube 1 along a segment of
-    arc length ``length`` whose bending is ``a [cos theta, sin theta]`` in tube 1's frame, the
-    angle ``theta`` of the curved tube going linearly from ``theta0`` to ``theta1``, that tube
-    twisting at ``w``: in the curved tube's frame ``R_1 R_z(theta)`` the body twist ``v = (a,
-    0, w)`` is constant, so ``R_i(l) = R_i(0) exp(l v^)``, ``p(l) = p(0) + R_i(0) int_0^l
-    exp(sigma v^) e3 d sigma`` (Rodrigues' formula and its integral) and ``R_1(l) = R_i(l)
-    R_z(-theta1)``."""
-    R = np.empty((3, 3))
-    for r in range(3):
-        for c in range(3):
-            R[r, c] = F[3 * r + c, 0]
-    Ri = _rotate_z(R, theta0)
-    k = math.sqrt(a * a + w * w)
+def constant_twist(vx, vy, vz, length):
+    """``(E, chord)`` of a frame moving with the constant body twist ``v = (vx, vy, vz)``
+    (bending, torsion) over arc length ``length``: ``E = exp(length v^) = I + A v^ + B v^2``
+    (Rodrigues' formula) and ``chord = int_0^length exp(sigma v^) e3 d sigma = length e3 + B
+    v x e3 + C v x (v x e3)``, with ``A = sin(t)/k``, ``B = (1 - cos t)/k^2``, ``C = (t - sin
+    t)/k^3`` of ``t = k length``, ``k = |v|`` (Taylor series below :data:`SERIES_BELOW`)."""
+    k = math.sqrt(vx * vx + vy * vy + vz * vz)
     t = k * length
-    if t < SERIES_BELOW:  # sin(t)/k, (1 - cos t)/k^2, (t - sin t)/k^3 by their series
+    if t < SERIES_BELOW:
         t2 = t * t
         A = length * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0 * (
             1.0 - t2 / 72.0 * (1.0 - t2 / 110.0)))))
@@ -170,12 +163,33 @@ def helix(F, theta0, theta1, a, w, length):
     else:
         sn = math.sin(t)
         A, B, C = sn / k, (1.0 - math.cos(t)) / (k * k), (t - sn) / (k * k * k)
-    # exp(l v^) = I + A v^ + B v^2; the chord int exp(sigma v^) e3 = (C a w, -B a, l - C a^2)
+    k2 = k * k
     E = np.empty((3, 3))
-    E[0, 0], E[0, 1], E[0, 2] = 1.0 - B * w * w, -A * w, B * a * w
-    E[1, 0], E[1, 1], E[1, 2] = A * w, 1.0 - B * (a * a + w * w), -A * a
-    E[2, 0], E[2, 1], E[2, 2] = B * a * w, A * a, 1.0 - B * a * a
-    chord = (C * a * w, -B * a, length - C * a * a)
+    E[0, 0] = 1.0 + B * (vx * vx - k2)
+    E[0, 1], E[0, 2] = -A * vz + B * vx * vy, A * vy + B * vx * vz
+    E[1, 1] = 1.0 + B * (vy * vy - k2)
+    E[1, 0], E[1, 2] = A * vz + B * vx * vy, -A * vx + B * vy * vz
+    E[2, 2] = 1.0 + B * (vz * vz - k2)
+    E[2, 0], E[2, 1] = -A * vy + B * vx * vz, A * vx + B * vy * vz
+    chord = np.array([B * vy + C * vx * vz, -B * vx + C * vy * vz,
+                      length - C * (vx * vx + vy * vy)])
+    return E, chord
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def helix(F, theta0, theta1, a, w, length):
+    """Advance the frame value ``F[:, 0] = [R (row-major), p]`` of tube 1 along a segment of
+    arc length ``length`` whose bending is ``a [cos theta, sin theta]`` in tube 1's frame, the
+    angle ``theta`` of the curved tube going linearly from ``theta0`` to ``theta1``, that tube
+    twisting at ``w``: in the curved tube's frame ``R_1 R_z(theta)`` the body twist ``v = (a,
+    0, w)`` is constant, so ``R_i(l) = R_i(0) E``, ``p(l) = p(0) + R_i(0) chord``
+    (:func:`constant_twist`) and ``R_1(l) = R_i(l) R_z(-theta1)``."""
+    R = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            R[r, c] = F[3 * r + c, 0]
+    Ri = _rotate_z(R, theta0)
+    E, chord = constant_twist(a, 0.0, w, length)
     for r in range(3):
         F[9 + r, 0] += Ri[r, 0] * chord[0] + Ri[r, 1] * chord[1] + Ri[r, 2] * chord[2]
     end = _rotate_z(Ri @ E, -theta1)
