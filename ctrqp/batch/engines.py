@@ -34,7 +34,6 @@ import numpy as np
 
 from ctrqp.batch.inputs import Block
 from ctrqp.batch.kernel import evaluate_chunk
-from ctrqp.batch.quantities import FIRST, SECOND, order_needed
 from ctrqp.errors import BatchError
 
 __all__ = ["RETRIES", "START_METHODS", "WORKER_ENV", "Job", "LocalEngine", "Parts",
@@ -105,34 +104,22 @@ def run_part(job: Job, part) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     return block.index, arrays
 
 
-def warm_worker(job: Job, sample: Block | None = None) -> int:
-    """Load (or compile) the kernels ``job`` uses and return the pid: those that the rows
-    ``sample`` (a few of the job's own) need -- a kernel that other rows need is loaded where
-    they come --, or without ``sample`` a cold and a warm solve, the derivative passes of its
-    order and its quantities on a few random rows with and without a load."""
-    if sample is not None:
-        evaluate_chunk(job.robot, sample.qs, sample.wrenches, job.quantities,
-                       directions=job.directions, chain_starts=sample.chain_starts,
-                       start=job.start)
-        return os.getpid()
-    from ctrqp.derivatives import kinematics_at
-    from ctrqp.mechanics.shooting import solve_shape
-
-    robot = job.robot
-    order = order_needed(job.quantities)
+def _random_rows(robot) -> Block:
+    """Four random rows of ``robot``, the last two under a tip force."""
     rng = np.random.default_rng(0)
-    q = robot.random_q(rng)
-    shape = solve_shape(robot, q, check_stability=False)
-    turned = q.copy()
-    turned[0::2] += 1e-3  # the rotations only: any q inside stays inside
-    solve_shape(robot, turned, guess=shape, check_stability=False)
-    if order >= FIRST:
-        kinematics_at(shape, hessians=order == SECOND)
     qs = np.array([robot.random_q(rng) for _ in range(4)])
     wrenches = np.zeros((4, 6))
     wrenches[2:, :3] = [0.02, 0.05, -0.1]
-    evaluate_chunk(robot, qs, wrenches, job.quantities, directions=job.directions,
-                   start=job.start)
+    return Block(np.arange(4), qs, wrenches, np.arange(4) == 0)
+
+
+def warm_worker(job: Job, sample: Block | None = None) -> int:
+    """Load (or compile) the kernels ``job`` needs on the rows ``sample`` (a few of the job's
+    own; default: four random rows, two of them loaded) -- a kernel that other rows need is
+    loaded where they come -- and return the pid."""
+    rows = sample if sample is not None else _random_rows(job.robot)
+    evaluate_chunk(job.robot, rows.qs, rows.wrenches, job.quantities, directions=job.directions,
+                   chain_starts=rows.chain_starts, start=job.start)
     return os.getpid()
 
 
