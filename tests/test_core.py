@@ -133,6 +133,41 @@ def test_segment_steps():
     assert core.segment_steps(0.030 - 2e-6, 0.003) == 10
 
 
+def test_load_curvatures_bound_the_bending_moment_of_the_load():
+    """``load_curvatures`` bounds ``|m_xy^b| / sum E I`` of a loaded equilibrium at every
+    sample of each segment (global equilibrium, independent of the solve) and is zero
+    without a load; the step counts then grow only where the bound passes
+    ``LOAD_CURVATURE_SCALE``."""
+    robot = ctrqp.paper_robot()
+    tp = robot.tube_table
+    q = robot.q_from([0.3, -1.1, 2.0], [0.06, 0.05, 0.1])
+    w = np.array([0.25, -0.3, -0.35, 3e-3, -2e-3, 4e-3])
+    _, _, present, curved, nominal = core.layout(tp, q)
+    assert not core.load_curvatures(tp, present, nominal, np.zeros(6)).any()
+    bends = core.load_curvatures(tp, present, nominal, w)
+    shape = robot.solve(q, w)
+    ends = np.cumsum(nominal)
+    starts = ends - nominal
+    stiffness = present @ tp[:, 0]
+    for s, m in zip(shape.s, shape.moment, strict=True):
+        g = np.flatnonzero((starts <= s + 1e-12) & (s <= ends + 1e-12))
+        assert np.hypot(m[0], m[1]) <= (bends[g] * stiffness[g]).max() * (1 + 1e-9)
+    base = [core.steps_of(tp, nominal, curved, g, robot.max_step, 0.0) for g in range(len(ends))]
+    steps = [core.steps_of(tp, nominal, curved, g, robot.max_step, b) for g, b in enumerate(bends)]
+    assert core.path_rows(tp, q, w, robot.max_step) == 1 + sum(steps)  # no empty segment
+    assert core.path_rows(tp, q, np.zeros(6), robot.max_step) == 1 + sum(base)
+    assert sum(steps) > sum(base)  # the case refines the straight segment of tube 1 alone
+    for g, b in enumerate(bends):
+        assert steps[g] >= base[g]
+        assert (steps[g] > base[g]) <= (b > core.LOAD_CURVATURE_SCALE)
+    extreme = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1e3])  # no equilibrium: a bounded cost
+    bends = core.load_curvatures(tp, present, nominal, extreme)
+    for g in range(nominal.size):
+        base = core.steps_of(tp, nominal, curved, g, robot.max_step, 0.0)
+        steps = core.steps_of(tp, nominal, curved, g, robot.max_step, bends[g])
+        assert steps <= core.MAX_LOAD_REFINEMENT * base + 1
+
+
 def test_cross_product_equals_products(rng):
     T = np.zeros((12, 1 + M + len(PAIRS)))
     for r in range(6):

@@ -183,6 +183,23 @@ def test_against_scipy_tight_reference():
     assert np.all(coarse / fine > 40.0), coarse / fine
 
 
+def test_heavily_loaded_configuration_meets_the_accuracy_goals():
+    """The configuration with the largest errors of the accuracy study (`ctrqp bench accuracy
+    --samples 100 --seed 1`: 0.31 N, straight segments bent by the load), against SciPy
+    DOP853 at rtol 1e-10: before the steps shrank with the load it gave J 3.1e-6, C 2.7e-6,
+    dJ 2.1e-5 at the default step bound."""
+    q = np.array([-1.85059662, -0.23978699, 2.34242047, -0.14341169, 0.00464724, -0.00814403])
+    wrench = np.array([-0.08717704, -0.16258292, -0.24426164, -0.00265709, -0.0038374,
+                       -0.00493344])
+    kin = ROBOT.kinematics(q, wrench, hessians=True)
+    tip, ref = reference_kinematics(kin.shape)
+    assert np.linalg.norm(kin.shape.tip_position - tip) < 1e-8
+    assert rel(kin.J, ref.J) < 1e-6
+    assert rel(kin.C, ref.C) < 1e-6
+    assert rel(kin.dJ, ref.dJ) < 1e-5
+    assert rel(kin.dC, ref.dC) < 1e-5
+
+
 def test_bvp_reference_functions(case):
     q, kin = case
     J, C, Jp = fd.bvp_jacobians(ROBOT, q, kin.shape.wrench, h=1e-5, guess=kin.shape)

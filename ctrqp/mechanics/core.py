@@ -25,6 +25,8 @@ of the configuration in which that order holds (always finite).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -58,10 +60,10 @@ INTEGRATOR = "RK6"
 
 STEP_BOUND = 0.009
 """Step bound (m) for :data:`TABLEAU` from the accuracy study (README; with
-:data:`CURVATURE_SCALE`): against SciPy DOP853, worst over 100 honest benchmark configurations
-tip 1.1e-8 m, J 7.7e-7, C 4.3e-7, dJ 5.3e-6, dC 1.5e-6 (relative), where the first release's
-RK4 at 3 mm gave 5.0e-8 m, 9.6e-6, 5.1e-6, 1.4e-4, 1.2e-5. The robots' default ``max_step``
-should be this."""
+:data:`CURVATURE_SCALE` and :data:`LOAD_CURVATURE_SCALE`): against SciPy DOP853, worst over
+100 honest benchmark configurations (seed 1) tip 1.1e-9 m, J 5.1e-8, C 2.7e-8, dJ 1.7e-6, dC
+8.0e-8 (relative), where the first release's RK4 at 3 mm gave 5.0e-8 m, 9.6e-6, 5.1e-6,
+1.4e-4, 1.2e-5. The robots' default ``max_step`` should be this."""
 
 
 
@@ -315,14 +317,60 @@ kappa``. In the accuracy study the short, strongly curved segments (the paper ro
 right-hand-side evaluations."""
 
 
+LOAD_CURVATURE_SCALE = 20.0
+"""Bending curvature (1/m) that the tip wrench may cause on a segment (the bound of
+:func:`load_curvatures`, which overestimates it) up to which its step bound is ``max_step``;
+above it the bound shrinks to ``max_step LOAD_CURVATURE_SCALE / bend``. In the accuracy study
+(honest set, 100 configurations, seed 1) the largest errors came from straight segments bent
+by the load (0.31 N on tube 1 alone: J 3.1e-6, dJ 2.1e-5 at 9 mm); with this bound the worst
+case at 9 mm is J 5.1e-8, dJ 1.7e-6, for 21 % more steps on the loaded configurations (a
+bound of 5 1/m gave J 2.5e-8, dJ 9.6e-7 for 170 % more)."""
+
+
+MAX_LOAD_REFINEMENT = 4.0
+"""The load shrinks a segment's step bound at most this many times (the honest benchmark
+sets of seeds 0-2, 300 configurations up to 0.43 N, need at most 3.4): an extreme wrench
+(say 1e3 N m, where no equilibrium exists) must not multiply the cost of every integration
+of the solver's fallbacks without bound."""
+
+
 @njit(cache=True, fastmath=FASTMATH)
-def steps_of(tp, nominal, curved, g, max_step):
+def load_curvatures(tp, present, nominal, w):
+    """Per segment, a bound on the bending curvature that the tip wrench ``w = [F, L]``
+    causes there: ``(|L| + |F| l_g) / sum E I`` over the present tubes, ``l_g`` the arc
+    length from the segment's start to the tip (global equilibrium: ``m(s) = L + (p_tip -
+    p(s)) x F`` and ``|p_tip - p(s)| <= l_g``). Zero everywhere without a load; a function
+    of the inputs only, so that the step counts are fixed by the configuration and the
+    wrench, not by the shooting unknowns."""
+    nseg = nominal.shape[0]
+    bends = np.zeros(nseg)
+    force = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    moment = math.sqrt(w[3] * w[3] + w[4] * w[4] + w[5] * w[5])
+    if force == 0.0 and moment == 0.0:
+        return bends
+    lever = 0.0
+    for g in range(nseg - 1, -1, -1):
+        lever += max(nominal[g], 0.0)
+        stiffness = 0.0
+        for i in range(tp.shape[0]):
+            if present[g, i]:
+                stiffness += tp[i, 0]
+        bends[g] = (moment + force * lever) / stiffness
+    return bends
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def steps_of(tp, nominal, curved, g, max_step, bend):
     """Steps on segment ``g``: :func:`segment_steps` with the bound ``max_step``, scaled down
-    where a strongly pre-curved tube is curved (:data:`CURVATURE_SCALE`)."""
+    where a strongly pre-curved tube is curved (:data:`CURVATURE_SCALE`) and where the load
+    bends the segment strongly (``bend`` from :func:`load_curvatures`,
+    :data:`LOAD_CURVATURE_SCALE`, at most :data:`MAX_LOAD_REFINEMENT` times)."""
     bound = max_step
     for i in range(tp.shape[0]):
         if curved[g, i] and tp[i, 2] > CURVATURE_SCALE:
             bound = min(bound, max_step * CURVATURE_SCALE / tp[i, 2])
+    if bend > LOAD_CURVATURE_SCALE:
+        bound = min(bound, max_step * max(LOAD_CURVATURE_SCALE / bend, 1.0 / MAX_LOAD_REFINEMENT))
     return segment_steps(nominal[g], bound)
 
 
@@ -444,6 +492,7 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path, nodes):
     yp = y + NS
     stages = yp + NS
     s_dep, e_dep, present, curved, nominal = layout(tp, q)
+    bends = load_curvatures(tp, present, nominal, T[2 * n:2 * n + 6, 0])
     sp = np.zeros((4, M + 1), np.int64)
     F = T.reshape(T.size)
     A, b = TABLEAU
@@ -460,7 +509,7 @@ def integrate(tp, q, T, points, max_step, M, R, Ypts, path, nodes):
     nxt = 0  # next body point
     nseg = s_dep.shape[0]
     for g in range(nseg):
-        nsteps = steps_of(tp, nominal, curved, g, max_step)
+        nsteps = steps_of(tp, nominal, curved, g, max_step, bends[g])
         h = 1.0 / nsteps
         for step in range(nsteps):
             s_next = s_now + nominal[g] * h
@@ -553,13 +602,14 @@ def input_jets(q, w, yu, S1, R):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def path_rows(tp, q, max_step):
-    """Rows needed by ``integrate``'s ``path`` output."""
-    _, _, _, curved, nominal = layout(tp, q)
+def path_rows(tp, q, w, max_step):
+    """Rows needed by ``integrate``'s ``path`` output under the tip wrench ``w``."""
+    _, _, present, curved, nominal = layout(tp, q)
+    bends = load_curvatures(tp, present, nominal, w)
     rows = 1
     for g in range(nominal.shape[0]):
         if nominal[g] > 0.0:
-            rows += steps_of(tp, nominal, curved, g, max_step)
+            rows += steps_of(tp, nominal, curved, g, max_step, bends[g])
     return rows
 
 
@@ -573,7 +623,7 @@ def evaluate_nodes(tp, q, w, yu, S1, R, points, max_step, record):
     M = S1.shape[1]
     T = input_jets(q, w, yu, S1, R)
     Ypts = np.zeros((points.shape[0], state_size(n), T.shape[1]))
-    rows = path_rows(tp, q, max_step)
+    rows = path_rows(tp, q, w, max_step)
     path = np.empty((rows, 1 + state_size(n)))
     nodes = np.zeros((rows if record else 0, state_size(n), T.shape[1]))
     y, evals, used = integrate(tp, q, T, points, max_step, M, R, Ypts, path, nodes)

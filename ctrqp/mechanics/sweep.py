@@ -37,15 +37,15 @@ METHODS = ("chord", "newton")
 
 
 @njit(cache=True)
-def _store(tp, qs, todo, max_step):
-    """Room for the results of the rows ``todo``: ``(y_u(0), residual, iterations, B_u, paths,
-    path rows, RHS evaluations, det(B_u) (sum E I)^2, method code, Jacobi counts (conjugate
-    points, negative end))``."""
+def _store(tp, qs, ws, todo, max_step):
+    """Room for the results of the rows ``todo`` under the wrenches ``ws``: ``(y_u(0),
+    residual, iterations, B_u, paths, path rows, RHS evaluations, det(B_u) (sum E I)^2, method
+    code, Jacobi counts (conjugate points, negative end))``."""
     m, n = qs.shape[0], tp.shape[0]
     longest = 1
     for i in range(m):
         if todo[i]:
-            longest = max(longest, core.path_rows(tp, qs[i], max_step))
+            longest = max(longest, core.path_rows(tp, qs[i], ws[i], max_step))
     return (np.zeros((m, n + 2)), np.full(m, np.inf), np.zeros(m, np.int64),
             np.zeros((m, n + 2, n + 2)), np.zeros((m, longest, 1 + state_size(n))),
             np.zeros(m, np.int64), np.zeros(m, np.int64), np.zeros(m), np.zeros(m, np.int64),
@@ -96,7 +96,7 @@ def cold_rows(tp, qs, todo, max_step, tol, max_iter, max_phase_step, first):
     along every input; where Newton accepts its start without an iteration, its jets are the
     kinematics' first pass (``kept``)."""
     m, n = qs.shape[0], tp.shape[0]
-    store = _store(tp, qs, todo, max_step)
+    store = _store(tp, qs, np.zeros((m, 6)), todo, max_step)  # unloaded
     w = np.zeros(6)
     done = np.zeros(m, np.bool_)
     nx = qs.shape[1] + 6 + n + 2
@@ -156,7 +156,7 @@ def warm_rows(tp, qs, ws, stops, yu, B, max_step, tol, chord_iter, max_iter, max
     does not converge on a stable equilibrium: ``(rows done, store)`` (:func:`_store`,
     methods ``0`` chord, ``1`` Newton)."""
     m = qs.shape[0]
-    store = _store(tp, qs, ~stops, max_step)
+    store = _store(tp, qs, ws, ~stops, max_step)
     for i in range(m):
         if stops[i] or (i > 0 and np.all(qs[i] == qs[i - 1]) and np.all(ws[i] == ws[i - 1])):
             return i, store

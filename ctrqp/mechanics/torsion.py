@@ -186,7 +186,7 @@ def integrate(tp, q, uz, max_step, record, jacobian, tangent=True):
     x, F = reduced_frame.initial(tp, q, uz, record, jacobian, tangent)
     total = 1
     for g in range(nominal.shape[0] if record else 0):
-        total += core.steps_of(tp, nominal, curved, g, max_step)
+        total += core.steps_of(tp, nominal, curved, g, max_step, 0.0)
     nodes = np.zeros((total if record else 0, 2, n, n))
     if record:
         reduced_frame.record_nodes(tp, present[0], x, nodes, 0)
@@ -199,7 +199,7 @@ def integrate(tp, q, uz, max_step, record, jacobian, tangent=True):
     dl = np.zeros(x.shape[1])
     j = 1
     for g in range(nominal.shape[0]):
-        nsteps = core.steps_of(tp, nominal, curved, g, max_step)
+        nsteps = core.steps_of(tp, nominal, curved, g, max_step, 0.0)
         h = 1.0 / nsteps
         _coefficients(tp, present, curved, g, nominal[g], co)
         if not jacobian and not twisted(curved[g:g + 1]):
