@@ -161,3 +161,4 @@ def test_benchmarks(name, tmp_path):
     assert stab["preset"] == name and stab["hessian_set_ms"]["median"] > 0.0
     acc = accuracy(samples=1, steps=(0.009,), workers=1, quiet=True, preset=name)
     assert acc["table"]["ctrqp 9mm"]["tip"] < 1e-8
+    assert acc["worst_case"]["ctrqp 9mm"] == dict.fromkeys(("tip", "J", "C", "dJ", "dC"), 0)

@@ -99,24 +99,36 @@ def accuracy(samples: int = 30, seed: int = 0, steps=ACCURACY_STEPS, json_path: 
              preset: str = "paper") -> dict:
     """The README's accuracy table: max over the honest set of the tip error (m) and the
     relative errors of J, C, dJ, dC against the DOP853 reference (rtol 1e-10), per step bound
-    (and for the baseline package on the same configurations), for the robot ``preset``."""
+    (and for the baseline package on the same configurations), for the robot ``preset``;
+    ``worst_case`` names, per column, the configuration (its index in
+    :func:`ctrqp.bench.sets.honest_cases`) where each maximum is reached."""
     cases = sets.honest_cases(preset_robot(preset), samples, seed)
-    rows = [r for r in run_cases(_accuracy_case,
-                                 [(c, tuple(steps), baseline, preset) for c in cases],
-                            workers, quiet, "bench accuracy", baseline) if r]
+    done = run_cases(_accuracy_case, [(c, tuple(steps), baseline, preset) for c in cases],
+                     workers, quiet, "bench accuracy", baseline)
+    solved = [i for i, r in enumerate(done) if r]
+    rows = [done[i] for i in solved]
     names = [pkg.__name__ for pkg in codes(baseline)]
     keys = ("tip", "J", "C", "dJ", "dC")
     result = {"samples": samples, "seed": seed, "preset": preset, "solved": len(rows),
               **sets.fractions(cases),
-              "reference": f"DOP853 rtol {REFERENCE_RTOL:g}", "table": {}}
+              "reference": f"DOP853 rtol {REFERENCE_RTOL:g}", "table": {}, "worst_case": {}}
     lines = [f"accuracy against DOP853 (rtol {REFERENCE_RTOL:g}), {preset} robot, max over "
              f"{len(rows)} of "
              f"{sets.describe(cases)} (seed {seed}):",
              f"{'code':14}{'max_step':>10}" + "".join(f"{k:>10}" for k in keys)]
     for name in names:
         for step in steps:
-            worst = {k: max(r[(name, step)][k] for r in rows) for k in keys}
-            result["table"][f"{name} {step * 1e3:g}mm"] = worst
+            column = f"{name} {step * 1e3:g}mm"
+            errors_at = [r[(name, step)] for r in rows]
+            at = {k: int(np.argmax([e[k] for e in errors_at])) for k in keys}
+            worst = {k: rows[at[k]][(name, step)][k] for k in keys}
+            result["table"][column] = worst
+            result["worst_case"][column] = {k: solved[at[k]] for k in keys}
             lines.append(f"{name:14}{step * 1e3:>8g}mm" + "".join(f"{worst[k]:>10.2e}"
                                                                   for k in keys))
+    step = core.STEP_BOUND if core.STEP_BOUND in steps else steps[0]
+    lines.append(f"worst configurations at {step * 1e3:g} mm (index in the honest set, "
+                 "ctrqp.bench.sets.honest_cases): " + ", ".join(
+                     f"{k} #{i}" for k, i in
+                     result["worst_case"][f"{names[0]} {step * 1e3:g}mm"].items()))
     return emit(result, lines, json_path, quiet)
