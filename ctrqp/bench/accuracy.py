@@ -121,7 +121,7 @@ def accuracy(samples: int = 30, seed: int = 0, steps=ACCURACY_STEPS, json_path: 
             column = f"{name} {step * 1e3:g}mm"
             errors_at = [r[(name, step)] for r in rows]
             at = {k: int(np.argmax([e[k] for e in errors_at])) for k in keys}
-            worst = {k: rows[at[k]][(name, step)][k] for k in keys}
+            worst = {k: errors_at[at[k]][k] for k in keys}
             result["table"][column] = worst
             result["worst_case"][column] = {k: solved[at[k]] for k in keys}
             lines.append(f"{name:14}{step * 1e3:>8g}mm" + "".join(f"{worst[k]:>10.2e}"
