@@ -170,9 +170,29 @@ def _volume(M: np.ndarray, dM: np.ndarray | None, rtol: float, what: str) -> Ind
     return IndexValue(value, grad)
 
 
+def _direction_derivative(drho: ArrayLike | None, dM: np.ndarray | None, m: int,
+                          name: str) -> np.ndarray | None:
+    """``drho`` (``m x N``, ``drho[:, k] = d rho / dq_k``) checked against ``dM``."""
+    if drho is None:
+        return None
+    if dM is None:
+        raise ConfigurationError(f"{name} needs the matrix derivative as well")
+    try:
+        arr = np.asarray(drho, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f"{name} must be a real 2-D array: {exc}") from None
+    if arr.shape != (m, dM.shape[2]):
+        raise ConfigurationError(f"{name} must have shape {(m, dM.shape[2])} (one column per "
+                                 f"derivative variable), got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ConfigurationError(f"{name} has non-finite entries")
+    return arr
+
+
 def _oriented(M: np.ndarray, dM: np.ndarray | None, rho: np.ndarray, rtol: float,
-              what: str) -> IndexValue:
-    """``[rho^T (M M^T)^-1 rho]^-1/2`` and its gradient (eq. grad_mu)."""
+              what: str, drho: np.ndarray | None = None) -> IndexValue:
+    """``[rho^T (M M^T)^-1 rho]^-1/2`` and its gradient (eq. grad_mu), plus the term
+    ``-mu^3 rho^T (M M^T)^-1 drho_k`` of a direction that moves with ``q``."""
     U, s, Vt, singular = _svd(M, rtol)
     if singular:
         return IndexValue(0.0, None if dM is None else np.zeros(dM.shape[2]))
@@ -186,6 +206,8 @@ def _oriented(M: np.ndarray, dM: np.ndarray | None, rho: np.ndarray, rtol: float
     y = U @ (a / sn)  # (M_n M_n^T)^-1 rho
     z = Vt.T @ a  # M_n^T y
     grad = np.einsum("a,abk,b->k", y, dM, z) / na**3
+    if drho is not None:
+        grad -= scale * (y @ drho) / na**3
     return IndexValue(value, grad)
 
 
@@ -265,19 +287,25 @@ def cmi(C: ArrayLike, dC: ArrayLike | None = None, *, rtol: float | None = None)
 
 
 def oriented_vmi(J: ArrayLike, rho: ArrayLike, dJ: ArrayLike | None = None, *,
-                 rtol: float | None = None) -> IndexValue:
+                 drho: ArrayLike | None = None, rtol: float | None = None) -> IndexValue:
     """Oriented VMI ``mu^d_v(q, rho) = [rho^T (J J^T)^-1 rho]^-1/2`` (eq. oriented_VMI).
 
     The distance from the centre of the velocity manipulability ellipsoid to its surface
     along ``rho``: the task-space speed along ``rho`` per unit joint speed. ``rho`` (one entry
     per row of ``J``) is normalised; a zero ``rho`` is an error. The gradient is eq.
     grad_mu, ``1/2 (rho^T G^-1 rho)^-3/2 rho^T G^-1 dG_k G^-1 rho`` with ``G = J J^T``,
-    ``dG_k = dJ_k J^T + J dJ_k^T``. Singular ``J J^T`` gives 0 and a zero gradient.
+    ``dG_k = dJ_k J^T + J dJ_k^T``, which holds ``rho`` fixed. Where the direction itself
+    depends on the configuration (the closest-point direction of scenario 2, see
+    :meth:`ctrqp.scene.Contact.rho_derivative`), pass its derivative ``drho`` (``m x N``,
+    ``drho[:, k] = d rho / dq_k`` of the unit direction, with ``dJ``): the gradient then adds
+    ``-mu^3 rho^T (J J^T)^-1 drho_k`` and is that of ``q -> mu^d_v(J(q), rho(q))``.
+    Singular ``J J^T`` gives 0 and a zero gradient.
     """
     J = _matrix(J, "J")
     rho = _direction(rho, J.shape[0], "rho")
     dJ = None if dJ is None else _derivative(dJ, J.shape, "dJ")
-    return _oriented(J, dJ, rho, _rtol(rtol, J.shape), "the oriented VMI")
+    drho = _direction_derivative(drho, dJ, J.shape[0], "drho")
+    return _oriented(J, dJ, rho, _rtol(rtol, J.shape), "the oriented VMI", drho)
 
 
 def oriented_cmi(C: ArrayLike, nu: ArrayLike, dC: ArrayLike | None = None, *,
@@ -298,13 +326,16 @@ def oriented_cmi(C: ArrayLike, nu: ArrayLike, dC: ArrayLike | None = None, *,
 
 def body_vmi(Js: Sequence[ArrayLike] | np.ndarray, rhos: Sequence[ArrayLike] | np.ndarray,
              c: ArrayLike, dJs: Sequence[ArrayLike] | np.ndarray | None = None, *,
+             drhos: Sequence[ArrayLike | None] | None = None,
              rtol: float | None = None) -> IndexValue:
     """Weighted whole-body VMI ``mu_o = sum_j c_j mu^d_{j,v}(q, rho_j)`` (eq. body_manipul).
 
     ``Js[j]`` is the Jacobian of the ``j``-th point of interest (e.g. ``kin.point_Jp[j]``),
     ``rhos[j]`` its desired direction, ``c[j] >= 0`` its weight, ``dJs[j]`` the derivative
     (e.g. ``kin.point_dJp[j]``). Stacked arrays (``p x m x n`` etc.) work as well as lists.
-    The gradient is ``sum_j c_j`` times eq. grad_mu. At least one point is required.
+    The gradient is ``sum_j c_j`` times eq. grad_mu; ``drhos[j]`` (``None`` or the
+    direction's derivative, see :func:`oriented_vmi`) adds the term of a moving direction.
+    At least one point is required.
     """
     try:
         p = len(Js)
@@ -320,7 +351,7 @@ def body_vmi(Js: Sequence[ArrayLike] | np.ndarray, rhos: Sequence[ArrayLike] | n
         raise ConfigurationError(f"c must have one weight per point ({p}), got shape {c.shape}")
     if not np.isfinite(c).all() or np.any(c < 0.0):
         raise ConfigurationError(f"the weights c must be finite and >= 0, got {c}")
-    for name, seq in (("rhos", rhos), ("dJs", dJs)):
+    for name, seq in (("rhos", rhos), ("dJs", dJs), ("drhos", drhos)):
         if seq is None:
             continue
         try:
@@ -346,7 +377,9 @@ def body_vmi(Js: Sequence[ArrayLike] | np.ndarray, rhos: Sequence[ArrayLike] | n
         if dJ is not None and grad is not None and dJ.shape[2] != grad.shape[0]:
             raise ConfigurationError(
                 f"dJs[{j}] has {dJ.shape[2]} derivative variables, dJs[0] has {grad.shape[0]}")
-        mu = _oriented(J, dJ, rho, _rtol(rtol, J.shape), f"the oriented VMI of point {j}")
+        drho = None if drhos is None else _direction_derivative(drhos[j], dJ, J.shape[0],
+                                                                 f"drhos[{j}]")
+        mu = _oriented(J, dJ, rho, _rtol(rtol, J.shape), f"the oriented VMI of point {j}", drho)
         value += c[j] * mu.value
         if mu.gradient is not None:
             grad = c[j] * mu.gradient if grad is None else grad + c[j] * mu.gradient

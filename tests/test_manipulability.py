@@ -110,6 +110,46 @@ def test_synthetic_body_vmi(seed):
                                rtol=1e-13, atol=1e-15)
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_synthetic_moving_direction(seed):
+    """With ``drho`` the oriented VMI's gradient is that of ``q -> mu(J(q), rho(q))``; without
+    it, that of a frozen ``rho`` (eq. grad_mu) -- and the two differ."""
+    rng = np.random.default_rng(seed)
+    fam = Family(rng, 3, 6, 6)
+    r0, R = rng.normal(size=3), rng.normal(size=(3, 6))
+
+    def rho(q):
+        r = r0 + R @ np.sin(q)
+        return r / np.linalg.norm(r)
+
+    q0 = 0.3 * rng.normal(size=6)
+    r = r0 + R @ np.sin(q0)
+    dr = R * np.cos(q0)
+    u = r / np.linalg.norm(r)
+    drho = (dr - np.outer(u, u @ dr)) / np.linalg.norm(r)
+    moving = oriented_vmi(fam.J(q0), rho(q0), fam.dJ(q0), drho=drho)
+    assert_gradient(moving.gradient,
+                    central(lambda q: oriented_vmi(fam.J(q), rho(q)).value, q0), 1e-7)
+    frozen = oriented_vmi(fam.J(q0), rho(q0), fam.dJ(q0))
+    assert np.linalg.norm(moving.gradient - frozen.gradient) > 1e-3 * np.linalg.norm(
+        frozen.gradient)
+    body = body_vmi([fam.J(q0), fam.J(q0)], [rho(q0), rho(q0)], [1.0, 0.5],
+                    [fam.dJ(q0), fam.dJ(q0)], drhos=[drho, None])
+    np.testing.assert_allclose(body.gradient, moving.gradient + 0.5 * frozen.gradient,
+                               rtol=1e-13, atol=1e-15)
+
+
+def test_bad_direction_derivative_raises():
+    J, dJ, r = np.eye(3), np.zeros((3, 3, 6)), [1.0, 0.0, 0.0]
+    for kwargs, match in [({"drho": np.zeros((3, 6))}, "needs the matrix derivative"),
+                          ({"dJ": dJ, "drho": np.zeros((3, 5))}, r"shape \(3, 6\)"),
+                          ({"dJ": dJ, "drho": np.full((3, 6), np.nan)}, "non-finite")]:
+        with pytest.raises(ConfigurationError, match=match):
+            oriented_vmi(J, r, **kwargs)
+    with pytest.raises(ConfigurationError, match="drhos has 1"):
+        body_vmi([J, J], [r, r], [1.0, 1.0], [dJ, dJ], drhos=[None])
+
+
 @pytest.mark.parametrize("seed", range(10))
 def test_matches_the_papers_explicit_formulas(seed):
     """Jacobi's formula (scenario 1, W constant) and eq. grad_mu written with inverses."""

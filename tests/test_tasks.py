@@ -6,6 +6,8 @@ where geometry is checked against closed forms.
 
 from __future__ import annotations
 
+from dataclasses import replace
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -16,6 +18,7 @@ import ctrqp
 from ctrqp import manipulability as mi
 from ctrqp.derivatives import kinematics_at
 from ctrqp.errors import ConfigurationError, TaskDefinitionError
+from ctrqp.scenario import load_scenario
 from ctrqp.scene.queries import densified
 from ctrqp.tasks import (
     AdaptiveGain,
@@ -323,8 +326,6 @@ def test_the_densified_backbone_is_the_solved_one_between_samples(kins):
 
 def test_densified_backbone_skips_a_repeated_sample(kins):
     """A sample repeated at one arc length (an empty segment) adds nothing and no NaN."""
-    from types import SimpleNamespace
-
     shape = kins[0].shape
     k = len(shape.s) // 2
     twice = SimpleNamespace(s=np.insert(shape.s, k, shape.s[k]),
@@ -434,8 +435,12 @@ def test_body_vmi_at_the_obstacle_point(robot, kin):
     c = obstacle.closest(kin2.shape)
     bp = Task.body_point(kin2, c.s)
     ob = body.objective(kin2)
-    ref = mi.body_vmi([bp.Jp], [c.rho], [1.0], [bp.dJp])
+    drho = c.rho_derivative(bp.Jp, bp.J[3:])
+    ref = mi.body_vmi([bp.Jp], [c.rho], [1.0], [bp.dJp], drhos=[drho])
     np.testing.assert_allclose(ob.gradient, ref.gradient)
+    frozen = Manipulability("body_vmi", obstacle=obstacle, direction_derivative=False)
+    ref = mi.body_vmi([bp.Jp], [c.rho], [1.0], [bp.dJp])
+    np.testing.assert_allclose(frozen.objective(kin2).gradient, ref.gradient)
     # inactive obstacle: no objective, no point
     far = ObstacleAvoidance(cloud + np.array([1.0, 0, 0]), threshold=0.01, speed=0.001)
     idle = Manipulability("body_vmi", obstacle=far)
@@ -446,6 +451,37 @@ def test_body_vmi_at_the_obstacle_point(robot, kin):
     ref = mi.body_vmi([kin.point_Jp[0], kin.point_Jp[1]], [[1, 0, 0], [0, 1, 0]], [1.0, 0.5],
                       [kin.point_dJp[0], kin.point_dJp[1]])
     np.testing.assert_allclose(fixed.objective(kin).gradient, ref.gradient)
+
+
+def test_body_vmi_gradient_follows_the_turning_direction():
+    """At the scenario-2 closest point (the shipped file's start and cube), the objective's
+    gradient is that of the recorded index ``mu^d_v(J_v(s), rho(q))`` with ``rho = t x k``
+    re-evaluated (central differences, the arc length and the obstacle point held); the
+    frozen-``rho`` gradient of eq. grad_mu is not."""
+    scn = load_scenario(Path(__file__).resolve().parents[1] / "tasks" / "obstacle.toml")
+    obstacle = next(t for t in scn.build_stack("tsgp") if isinstance(t, ObstacleAvoidance))
+    body = Manipulability("body_vmi", obstacle=obstacle, active_only=False)
+    robot, q = scn.robot, scn.q0
+    kin = prepare(robot, q, [obstacle, body])
+    c = obstacle.closest(kin.shape)
+
+    def index(qq):
+        bp = Task.body_point(robot.kinematics(qq, points=[c.s]), c.s)
+        k = bp.position - c.obstacle_point
+        r = np.cross(bp.tangent, k / np.linalg.norm(k))
+        return mi.oriented_vmi(bp.Jp, r).value
+
+    h = 1e-6
+    fd = np.array([(index(q + e) - index(q - e)) / (2 * h) for e in h * np.eye(len(q))])
+    grad = body.objective(kin).gradient
+    assert np.linalg.norm(grad - fd) <= 2e-4 * np.linalg.norm(fd)  # Hermite vs exact tangent
+    frozen = Manipulability("body_vmi", obstacle=obstacle, active_only=False,
+                            direction_derivative=False)
+    assert np.linalg.norm(frozen.objective(kin).gradient - fd) > 0.5 * np.linalg.norm(fd)
+    # no direction to turn: rho = 0 (tangent along k) or a touching point
+    Jp = np.ones((3, 6))
+    for still in (replace(c, tangent=c.k, rho=np.zeros(3)), replace(c, distance=0.0)):
+        np.testing.assert_array_equal(still.rho_derivative(Jp, Jp), np.zeros((3, 6)))
 
 
 def test_manipulability_needs_hessians(robot):

@@ -58,6 +58,23 @@ class Contact:
     rho: np.ndarray
     active: bool
 
+    def rho_derivative(self, Jp: np.ndarray, Jw: np.ndarray) -> np.ndarray:
+        """``d rho / dq`` (``3 x N``) from the position and angular-velocity Jacobians of the
+        backbone point at :attr:`s` (``J_v`` and the lower rows of the spatial ``J``).
+
+        ``rho = t x k / |t x k|`` turns as the robot moves: ``dt_j = omega_j x t`` and
+        ``dk_j = (I - k k^T) J_v[:, j] / distance``, holding the arc length ``s`` and the
+        obstacle point (both found by a search, piecewise constant between its samples). Zero
+        where :attr:`rho` is (tangent parallel to ``k``) or the point touches the cloud.
+        """
+        nr = float(np.linalg.norm(np.cross(self.tangent, self.k)))
+        if not np.any(self.rho) or not self.distance > 1e-12 or not nr > 0.0:
+            return np.zeros((3, Jp.shape[1]))
+        dt = np.cross(Jw.T, self.tangent).T
+        dk = (Jp - np.outer(self.k, self.k @ Jp)) / self.distance
+        dr = np.cross(dt.T, self.k).T + np.cross(self.tangent, dk.T).T
+        return (dr - np.outer(self.rho, self.rho @ dr)) / nr
+
 
 class CloudQuery:
     """Nearest points between backbones and one obstacle cloud (``M x 3``), k-d tree built

@@ -58,7 +58,12 @@ class Manipulability(Task):
     ``"body_vmi"``
         weighted whole-body VMI (eq. body_manipul) with position Jacobians ``J_v``. With
         ``obstacle`` (an :class:`ObstacleAvoidance`): at its closest backbone point along its
-        ``rho``, only while the obstacle is active unless ``active_only=False``. Otherwise at
+        ``rho``, only while the obstacle is active unless ``active_only=False``; since ``rho``
+        turns with the configuration, the gradient includes ``d rho / dq``
+        (:meth:`ctrqp.scene.Contact.rho_derivative`), the exact gradient of the index
+        recorded as ``oriented_vmi`` (``direction_derivative=False`` holds ``rho`` fixed as
+        eq. grad_mu writes it: near an obstacle the turn of ``rho`` dominates, and that
+        gradient can point against the index's). Otherwise at
         fixed arc lengths ``points`` with ``directions`` (one unit vector each) and weights
         ``weights`` (``c_j``, default 1).
     ``"cmi"``
@@ -81,6 +86,7 @@ class Manipulability(Task):
                  jacobian: Literal["position", "spatial"] = "position",
                  direction: ArrayLike | None = None,
                  obstacle: ObstacleAvoidance | None = None, active_only: bool = True,
+                 direction_derivative: bool = True,
                  points: ArrayLike | None = None, directions: ArrayLike | None = None,
                  weights: ArrayLike | None = None, name: str | None = None) -> None:
         if kind not in KINDS:
@@ -118,6 +124,7 @@ class Manipulability(Task):
             raise TaskDefinitionError(f"kind={kind!r} takes no direction")
         self.obstacle = obstacle
         self.active_only = bool(active_only)
+        self.direction_derivative = bool(direction_derivative)
         self.body_points: np.ndarray | None = None
         self.body_directions: np.ndarray | None = None
         self.body_weights: np.ndarray | None = None
@@ -205,14 +212,16 @@ class Manipulability(Task):
             contact = self.obstacle.closest(kin.shape)
             if (self.active_only and not contact.active) or not np.linalg.norm(contact.rho):
                 return None
-            return self._body_vmi(kin, np.array([contact.s]), contact.rho[None, :], np.ones(1))
-        assert self.body_points is not None and self.body_directions is not None
-        return self._body_vmi(kin, self.body_points, self.body_directions, self.body_weights)
-
-    def _body_vmi(self, kin, pts: np.ndarray, dirs: np.ndarray, c) -> mi.IndexValue:
-        bps = [self.body_point(kin, s) for s in pts]
+            point = self.body_point(kin, contact.s)
+            drho = (contact.rho_derivative(point.Jp, point.J[3:]) if self.direction_derivative
+                    else None)
+            return mi.oriented_vmi(point.Jp, contact.rho, point.dJp, drho=drho)
+        assert self.body_points is not None and self.body_directions is not None \
+            and self.body_weights is not None
+        bps = [self.body_point(kin, s) for s in self.body_points]
         dJs = [b.dJp for b in bps if b.dJp is not None]
-        return mi.body_vmi([b.Jp for b in bps], dirs, c, dJs if len(dJs) == len(bps) else None)
+        return mi.body_vmi([b.Jp for b in bps], self.body_directions, self.body_weights,
+                           dJs if len(dJs) == len(bps) else None)
 
     def objective(self, kin) -> Objective | None:
         idx = self.index(kin)
