@@ -19,7 +19,8 @@ from ctrqp import manipulability as mi
 from ctrqp.derivatives import kinematics_at
 from ctrqp.errors import ConfigurationError, TaskDefinitionError
 from ctrqp.scenario import load_scenario
-from ctrqp.scene.queries import densified
+from ctrqp.scene import Sphere
+from ctrqp.scene.queries import REFINE_SPACING, barrier_points, clearance, densified, refined
 from ctrqp.tasks import (
     AdaptiveGain,
     BodyVelocity,
@@ -299,13 +300,13 @@ def test_obstacle_closest_point_matches_brute_force(kins):
         cloud = shape.positions[len(shape.s) // 2] + rng.normal(scale=0.01, size=(200, 3))
         task = ObstacleAvoidance(cloud, threshold=0.05, speed=0.001, count=3)
         c = task.closest(shape)
-        s, P, _ = densified(shape)
-        d = np.linalg.norm(P[1:, None, :] - cloud[None], axis=2)
+        s, P, _ = refined(shape, 1e-9, shape.s[-1], REFINE_SPACING / 4)  # everywhere, finer
+        d = np.linalg.norm(P[:, None, :] - cloud[None], axis=2)
         i, j = np.unravel_index(np.argmin(d), d.shape)
-        assert c.distance == pytest.approx(d[i, j])
-        assert c.s == pytest.approx(s[i + 1])
+        assert abs(c.distance - d[i, j]) <= REFINE_SPACING**2 / (8 * d[i, j])
+        assert abs(c.s - s[i]) <= REFINE_SPACING
         np.testing.assert_allclose(c.obstacle_point, cloud[j])
-        np.testing.assert_allclose(c.k, (P[i + 1] - cloud[j]) / d[i, j])
+        np.testing.assert_allclose(c.k, (c.position - cloud[j]) / c.distance)
         assert abs(c.rho @ c.k) < 1e-12 and abs(c.rho @ c.tangent) < 1e-12
         assert np.linalg.norm(c.rho) == pytest.approx(1.0)
         contacts = task.contacts(shape)
@@ -322,6 +323,26 @@ def test_the_densified_backbone_is_the_solved_one_between_samples(kins):
         exact = kinematics_at(shape, points=s[inner])
         np.testing.assert_allclose(P[inner], exact.point_positions, atol=1e-7)
         np.testing.assert_allclose(T[inner], exact.point_rotations[:, :, 2], atol=1e-4)
+
+
+def test_refined_minima_bound_the_distance_error():
+    """Minima are refined to REFINE_SPACING around the densified grid's: a straight backbone
+    sampled every 2.5 mm passing a point at 1 mm finds it within spacing^2 / (8 d) (the
+    densified grid alone, 0.625 mm apart, is 0.05 mm off), and so do the clearance and the
+    barrier's points against a sphere."""
+    shape = straight_shape(0.1, 41)
+    x, P, T = refined(shape, 0.0501, 0.0507)
+    assert x[0] == 0.0501 and x[-1] == 0.0507 and np.max(np.diff(x)) <= REFINE_SPACING
+    np.testing.assert_allclose(P[:, 2], x)
+    np.testing.assert_allclose(T, np.tile([0.0, 0.0, 1.0], (len(x), 1)))
+    d, z = 1e-3, 0.05031
+    bound = REFINE_SPACING**2 / (8 * d) + 1e-15
+    c = ObstacleAvoidance(np.array([[d, 0.0, z]]), threshold=0.003, speed=0.001).closest(shape)
+    assert 0.0 <= c.distance - d <= bound and abs(c.s - z) <= REFINE_SPACING / 2
+    ball = Sphere([d + 0.002, 0.0, z], 0.002)
+    dist, at, _ = clearance(shape, [ball])
+    assert 0.0 <= dist - d <= bound and abs(at - z) <= REFINE_SPACING / 2
+    assert abs(barrier_points(shape, [ball], 1)[0] - z) <= REFINE_SPACING / 2
 
 
 def test_densified_backbone_skips_a_repeated_sample(kins):

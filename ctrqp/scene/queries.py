@@ -7,11 +7,13 @@
 * :func:`clearance` -- the signed backbone-obstacle distance, and :func:`barrier_points` --
   its local minima along the backbone: where the obstacle barrier puts its rows.
 
-All three query the backbone densified between the integrator's samples
-(:func:`densified`): cubic Hermite interpolation of the positions with the exact tangents
-``R e3`` at the samples, ``DENSIFY - 1`` points per interval. Its error is of order
-``h^4 kappa^3 / 384`` (below 1e-7 m at 9 mm steps and 20 1/m), so the queries do not depend
-on how coarse the integrator's steps are.
+All three search the backbone densified between the integrator's samples
+(:func:`densified`: cubic Hermite interpolation of the positions with the exact tangents
+``R e3`` at the samples, ``DENSIFY - 1`` points per interval), then refine each minimum found
+on the neighbouring intervals at ``REFINE_SPACING`` (:func:`refined`). The interpolation's
+error is of order ``h^4 kappa^3 / 384`` (below 1e-7 m at 9 mm steps and 20 1/m), the
+spacing's on a distance ``d`` at most ``REFINE_SPACING^2 / (8 d)``, so the queries do not
+depend on how coarse the integrator's steps are.
 """
 
 from __future__ import annotations
@@ -26,8 +28,8 @@ from scipy.spatial import cKDTree
 from ctrqp.errors import SceneError
 from ctrqp.scene.solids import Obstacle
 
-__all__ = ["DENSIFY", "CloudQuery", "Contact", "barrier_points", "clearance", "densified",
-           "merged_cloud"]
+__all__ = ["DENSIFY", "REFINE_SPACING", "CloudQuery", "Contact", "barrier_points", "clearance",
+           "densified", "merged_cloud", "refined"]
 
 
 def merged_cloud(obstacles: Sequence[Obstacle]) -> np.ndarray | None:
@@ -42,7 +44,7 @@ class Contact:
     """A closest point pair between the backbone and an obstacle cloud.
 
     ``s`` is the arc length of the backbone point (between the integrator's samples in
-    general, see :func:`densified`), ``position`` that point, ``obstacle_point`` its nearest
+    general, see :func:`refined`), ``position`` that point, ``obstacle_point`` its nearest
     obstacle point, ``distance`` their distance (m). ``k`` is the unit vector from the
     obstacle point to the robot point, ``tangent`` the backbone tangent ``R e3`` there and
     ``rho = (R e3) x k`` normalised (the zero vector when the tangent is parallel to ``k``).
@@ -95,16 +97,20 @@ class CloudQuery:
 
     def contacts(self, shape, count: int = 1, threshold: float = math.inf) -> list[Contact]:
         """Local minima of the backbone-cloud distance along ``shape``'s densified backbone
-        (the fixed base point ``s = 0`` excluded), closest first, at most ``count``; the first
-        is the global closest pair. ``threshold`` sets :attr:`Contact.active`."""
-        s, pos, tangents = densified(shape)
-        cand = np.flatnonzero(s > 0.0)
-        d, idx = self.tree.query(pos[cand])
-        d = np.atleast_1d(d)
-        idx = np.atleast_1d(idx)
-        order = _local_minima(d)[:count]
-        return [self._contact(s[cand[j]], pos[cand[j]], tangents[cand[j]], int(idx[j]),
-                              float(d[j]), threshold) for j in order]
+        (the fixed base point ``s = 0`` excluded), each refined (:func:`refined`), closest
+        first, at most ``count``; the first is the global closest pair. ``threshold`` sets
+        :attr:`Contact.active`."""
+        s, pos, _ = densified(shape)
+        s = s[s > 0.0]
+        d, _ = self._nearest(pos[len(pos) - len(s):])
+        found = [_around(shape, s, j, self._nearest) for j in _local_minima(d)[:count]]
+        return sorted((self._contact(x, p, t, int(o), dist, threshold)
+                       for x, p, t, dist, o in found), key=lambda c: c.distance)
+
+    def _nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distances of ``points`` to the cloud and their nearest cloud points' indices."""
+        d, idx = self.tree.query(points)
+        return np.atleast_1d(d), np.atleast_1d(idx)
 
     def _contact(self, s: float, p: np.ndarray, t: np.ndarray, o_index: int, dist: float,
                  threshold: float) -> Contact:
@@ -124,29 +130,72 @@ class CloudQuery:
 DENSIFY = 4
 """Sub-intervals per integrator interval of the backbone for the distance queries."""
 
+REFINE_SPACING = 2.5e-4
+"""Spacing (m) of the backbone points around each minimum found on the densified backbone
+(:func:`refined`): where the backbone passes an edge or a corner of an obstacle at distance
+``d``, a spacing ``delta`` overestimates ``d`` by up to ``delta^2 / (8 d)`` (2.6e-6 m at
+3 mm; the densified backbone alone, 2.25 mm apart at 9 mm steps, gave up to 0.34 mm)."""
 
-def densified(shape, factor: int = DENSIFY) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(s, positions, unit tangents)`` of the backbone with ``factor - 1`` points between
-    samples: cubic Hermite interpolation of ``p(s)`` with the tangents ``R e3`` (exact at the
-    samples, where ``dp/ds = R e3``), its derivative normalised for the tangents."""
+
+def _distinct(shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The backbone samples ``(s, p, R e3)``, a sample repeated at one arc length (an empty
+    segment, which would divide by h = 0) dropped."""
     s = np.asarray(shape.s, dtype=np.float64)
     P = np.asarray(shape.positions, dtype=np.float64)
     T = np.asarray(shape.rotations, dtype=np.float64)[:, :, 2]
-    distinct = np.r_[True, np.diff(s) > 0.0]  # a sample repeated at one arc length (an empty
-    s, P, T = s[distinct], P[distinct], T[distinct]  # segment) would divide by h = 0
-    if len(s) < 2 or factor <= 1:
-        return s, P, T
-    h = np.diff(s)[:, None, None]
-    t = np.linspace(0.0, 1.0, factor, endpoint=False)[None, :, None]
-    p0, p1, t0, t1 = P[:-1, None], P[1:, None], T[:-1, None], T[1:, None]
+    keep = np.r_[True, np.diff(s) > 0.0]
+    return s[keep], P[keep], T[keep]
+
+
+def _hermite(s, P, T, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and unit tangents at arc lengths ``x`` (within ``[s[0], s[-1]]``): cubic
+    Hermite interpolation of ``p(s)`` with the tangents ``R e3`` (exact at the samples, where
+    ``dp/ds = R e3``), its derivative normalised for the tangents."""
+    j = np.clip(np.searchsorted(s, x, side="right") - 1, 0, len(s) - 2)
+    h = (s[j + 1] - s[j])[:, None]
+    t = ((x - s[j])[:, None]) / h
+    p0, p1, t0, t1 = P[j], P[j + 1], T[j], T[j + 1]
     pos = ((2 * t**3 - 3 * t**2 + 1) * p0 + (t**3 - 2 * t**2 + t) * h * t0
            + (-2 * t**3 + 3 * t**2) * p1 + (t**3 - t**2) * h * t1)
     dpos = ((6 * t**2 - 6 * t) * p0 / h + (3 * t**2 - 4 * t + 1) * t0
             + (-6 * t**2 + 6 * t) * p1 / h + (3 * t**2 - 2 * t) * t1)
-    tangent = dpos / np.linalg.norm(dpos, axis=2, keepdims=True)
-    ss = (s[:-1, None] + t[0, :, 0][None] * h[:, :, 0]).ravel()
-    return (np.append(ss, s[-1]), np.vstack([pos.reshape(-1, 3), P[-1:]]),
-            np.vstack([tangent.reshape(-1, 3), T[-1:]]))
+    return pos, dpos / np.linalg.norm(dpos, axis=1, keepdims=True)
+
+
+def densified(shape, factor: int = DENSIFY) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(s, positions, unit tangents)`` of the backbone with ``factor - 1`` points between
+    samples, interpolated as :func:`refined` does (the samples themselves exact)."""
+    s, P, T = _distinct(shape)
+    if len(s) < 2 or factor <= 1:
+        return s, P, T
+    x = (s[:-1, None] + np.diff(s)[:, None] * np.arange(factor)[None] / factor).ravel()
+    pos, tangent = _hermite(s, P, T, x)
+    at = np.arange(0, len(x), factor)  # the samples: exact, not interpolated
+    pos[at], tangent[at] = P[:-1], T[:-1]
+    return np.append(x, s[-1]), np.vstack([pos, P[-1:]]), np.vstack([tangent, T[-1:]])
+
+
+def refined(shape, lo: float, hi: float,
+            spacing: float = REFINE_SPACING) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(s, positions, unit tangents)`` of the backbone on ``[lo, hi]`` at most ``spacing``
+    apart (ends included), by the interpolation of :func:`densified`."""
+    s, P, T = _distinct(shape)
+    if len(s) < 2:
+        return s, P, T
+    lo, hi = max(lo, float(s[0])), min(hi, float(s[-1]))
+    x = np.linspace(lo, hi, max(2, math.ceil((hi - lo) / spacing) + 1))
+    pos, tangent = _hermite(s, P, T, x)
+    return x, pos, tangent
+
+
+def _around(shape, s: np.ndarray, j: int, distance):
+    """The minimum of ``distance`` (positions -> ``(d, payload)``) on the backbone refined
+    between the neighbours of ``s[j]`` on the densified grid ``s``: ``(s, p, t, d, payload)``
+    at the refined minimum."""
+    x, P, T = refined(shape, s[max(j - 1, 0)], s[min(j + 1, len(s) - 1)])
+    d, payload = distance(P)
+    k = int(np.argmin(d))
+    return float(x[k]), P[k], T[k], float(d[k]), payload[k]
 
 
 def _local_minima(d: np.ndarray) -> list[int]:
@@ -160,7 +209,8 @@ def _local_minima(d: np.ndarray) -> list[int]:
 
 
 def clearance(shape, obstacles: Sequence[Obstacle]) -> tuple[float, float, np.ndarray]:
-    """Minimum (signed for solids) distance from the densified backbone to the obstacles.
+    """Minimum (signed for solids) distance from the backbone to the obstacles (on the
+    densified backbone, refined around the minimum).
 
     Returns ``(distance, arc_length, point)``; ``(nan, nan, nan * 3)`` without obstacles.
     """
@@ -169,21 +219,27 @@ def clearance(shape, obstacles: Sequence[Obstacle]) -> tuple[float, float, np.nd
     s, P, _ = densified(shape)
     best = (math.inf, math.nan, np.full(3, np.nan))
     for obs in obstacles:
-        d = obs.distance(P)
-        j = int(np.argmin(d))
-        if d[j] < best[0]:
-            best = (float(d[j]), float(s[j]), P[j].copy())
+        def signed(points, obs=obs):
+            return obs.distance(points), points
+        x, _, _, d, p = _around(shape, s, int(np.argmin(obs.distance(P))), signed)
+        if d < best[0]:
+            best = (d, x, p.copy())
     return best
 
 
 def barrier_points(shape, obstacles: Sequence[Obstacle], count: int) -> list[float]:
     """Arc lengths (m) of up to ``count`` local minima of the signed backbone-obstacle
-    distance along the densified backbone (the base point ``s = 0`` excluded), closest
-    first."""
+    distance along the densified backbone (the base point ``s = 0`` excluded), each refined,
+    closest first."""
     if not obstacles:
         return []
     s, P, _ = densified(shape)
     keep = s > 0.0
     s, P = s[keep], P[keep]
-    d = np.min(np.vstack([o.distance(P) for o in obstacles]), axis=0)
-    return [float(s[j]) for j in _local_minima(d)[:count]]
+
+    def signed(points):
+        d = np.min(np.vstack([o.distance(points) for o in obstacles]), axis=0)
+        return d, d
+    found = sorted((_around(shape, s, j, signed) for j in _local_minima(signed(P)[0])[:count]),
+                   key=lambda f: f[3])
+    return [f[0] for f in found]
