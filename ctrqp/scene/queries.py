@@ -100,10 +100,11 @@ class CloudQuery:
         (the fixed base point ``s = 0`` excluded), each refined (:func:`refined`), closest
         first, at most ``count``; the first is the global closest pair. ``threshold`` sets
         :attr:`Contact.active`."""
-        s, pos, _ = densified(shape)
+        backbone = _Backbone(shape)
+        s, pos, _ = backbone.densified(DENSIFY)
         s = s[s > 0.0]
         d, _ = self._nearest(pos[len(pos) - len(s):])
-        found = [_around(shape, s, j, self._nearest) for j in _local_minima(d)[:count]]
+        found = [backbone.around(s, j, self._nearest) for j in _local_minima(d)[:count]]
         return sorted((self._contact(x, p, t, int(o), dist, threshold)
                        for x, p, t, dist, o in found), key=lambda c: c.distance)
 
@@ -137,65 +138,76 @@ REFINE_SPACING = 2.5e-4
 3 mm; the densified backbone alone, 2.25 mm apart at 9 mm steps, gave up to 0.34 mm)."""
 
 
-def _distinct(shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The backbone samples ``(s, p, R e3)``, a sample repeated at one arc length (an empty
-    segment, which would divide by h = 0) dropped."""
-    s = np.asarray(shape.s, dtype=np.float64)
-    P = np.asarray(shape.positions, dtype=np.float64)
-    T = np.asarray(shape.rotations, dtype=np.float64)[:, :, 2]
-    keep = np.r_[True, np.diff(s) > 0.0]
-    return s[keep], P[keep], T[keep]
+class _Backbone:
+    """The backbone samples ``(s, p, R e3)`` of a shape (a sample repeated at one arc length,
+    an empty segment that would divide by h = 0, dropped) and, per interval, the coefficients
+    of the cubic Hermite interpolant of ``p(s)`` with the tangents ``R e3`` (exact at the
+    samples, where ``dp/ds = R e3``): ``p = c0 + c1 u + c2 u^2 + c3 u^3``, ``u = s - s_j``."""
 
+    def __init__(self, shape) -> None:
+        s = np.asarray(shape.s, dtype=np.float64)
+        keep = np.r_[True, np.diff(s) > 0.0]
+        self.s = s[keep]
+        self.P = np.asarray(shape.positions, dtype=np.float64)[keep]
+        self.T = np.asarray(shape.rotations, dtype=np.float64)[keep, :, 2]
+        if len(self.s) < 2:
+            return
+        h = np.diff(self.s)[:, None]
+        dp = (self.P[1:] - self.P[:-1]) / h
+        t0, t1 = self.T[:-1], self.T[1:]
+        self.c = (self.P[:-1], t0, (3 * dp - 2 * t0 - t1) / h, (t0 + t1 - 2 * dp) / h**2)
 
-def _hermite(s, P, T, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Positions and unit tangents at arc lengths ``x`` (within ``[s[0], s[-1]]``): cubic
-    Hermite interpolation of ``p(s)`` with the tangents ``R e3`` (exact at the samples, where
-    ``dp/ds = R e3``), its derivative normalised for the tangents."""
-    j = np.clip(np.searchsorted(s, x, side="right") - 1, 0, len(s) - 2)
-    h = (s[j + 1] - s[j])[:, None]
-    t = ((x - s[j])[:, None]) / h
-    p0, p1, t0, t1 = P[j], P[j + 1], T[j], T[j + 1]
-    pos = ((2 * t**3 - 3 * t**2 + 1) * p0 + (t**3 - 2 * t**2 + t) * h * t0
-           + (-2 * t**3 + 3 * t**2) * p1 + (t**3 - t**2) * h * t1)
-    dpos = ((6 * t**2 - 6 * t) * p0 / h + (3 * t**2 - 4 * t + 1) * t0
-            + (-6 * t**2 + 6 * t) * p1 / h + (3 * t**2 - 2 * t) * t1)
-    return pos, dpos / np.linalg.norm(dpos, axis=1, keepdims=True)
+    def at(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and unit tangents (the interpolant's derivative normalised) at arc
+        lengths ``x`` within ``[s[0], s[-1]]``."""
+        j = np.clip(np.searchsorted(self.s, x, side="right") - 1, 0, len(self.s) - 2)
+        u = (x - self.s[j])[:, None]
+        c0, c1, c2, c3 = (c[j] for c in self.c)
+        pos = c0 + u * (c1 + u * (c2 + u * c3))
+        dpos = c1 + u * (2 * c2 + 3 * u * c3)
+        return pos, dpos / np.linalg.norm(dpos, axis=1, keepdims=True)
+
+    def densified(self, factor: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """See :func:`densified`."""
+        s, P, T = self.s, self.P, self.T
+        if len(s) < 2 or factor <= 1:
+            return s, P, T
+        x = (s[:-1, None] + np.diff(s)[:, None] * np.arange(factor)[None] / factor).ravel()
+        pos, tangent = self.at(x)
+        at = np.arange(0, len(x), factor)  # the samples: exact, not interpolated
+        pos[at], tangent[at] = P[:-1], T[:-1]
+        return np.append(x, s[-1]), np.vstack([pos, P[-1:]]), np.vstack([tangent, T[-1:]])
+
+    def refined(self, lo: float, hi: float,
+                spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """See :func:`refined`."""
+        if len(self.s) < 2:
+            return self.s, self.P, self.T
+        lo, hi = max(lo, float(self.s[0])), min(hi, float(self.s[-1]))
+        x = np.linspace(lo, hi, max(2, math.ceil((hi - lo) / spacing) + 1))
+        return (x, *self.at(x))
+
+    def around(self, s: np.ndarray, j: int, distance):
+        """The minimum of ``distance`` (positions -> ``(d, payload)``) refined between the
+        neighbours of ``s[j]`` on the densified grid ``s``: ``(s, p, t, d, payload)``."""
+        x, P, T = self.refined(s[max(j - 1, 0)], s[min(j + 1, len(s) - 1)], REFINE_SPACING)
+        d, payload = distance(P)
+        k = int(np.argmin(d))
+        return float(x[k]), P[k], T[k], float(d[k]), payload[k]
 
 
 def densified(shape, factor: int = DENSIFY) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(s, positions, unit tangents)`` of the backbone with ``factor - 1`` points between
-    samples, interpolated as :func:`refined` does (the samples themselves exact)."""
-    s, P, T = _distinct(shape)
-    if len(s) < 2 or factor <= 1:
-        return s, P, T
-    x = (s[:-1, None] + np.diff(s)[:, None] * np.arange(factor)[None] / factor).ravel()
-    pos, tangent = _hermite(s, P, T, x)
-    at = np.arange(0, len(x), factor)  # the samples: exact, not interpolated
-    pos[at], tangent[at] = P[:-1], T[:-1]
-    return np.append(x, s[-1]), np.vstack([pos, P[-1:]]), np.vstack([tangent, T[-1:]])
+    samples: cubic Hermite interpolation of ``p(s)`` with the tangents ``R e3`` (exact at the
+    samples, where ``dp/ds = R e3``), its derivative normalised for the tangents."""
+    return _Backbone(shape).densified(factor)
 
 
 def refined(shape, lo: float, hi: float,
             spacing: float = REFINE_SPACING) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(s, positions, unit tangents)`` of the backbone on ``[lo, hi]`` at most ``spacing``
     apart (ends included), by the interpolation of :func:`densified`."""
-    s, P, T = _distinct(shape)
-    if len(s) < 2:
-        return s, P, T
-    lo, hi = max(lo, float(s[0])), min(hi, float(s[-1]))
-    x = np.linspace(lo, hi, max(2, math.ceil((hi - lo) / spacing) + 1))
-    pos, tangent = _hermite(s, P, T, x)
-    return x, pos, tangent
-
-
-def _around(shape, s: np.ndarray, j: int, distance):
-    """The minimum of ``distance`` (positions -> ``(d, payload)``) on the backbone refined
-    between the neighbours of ``s[j]`` on the densified grid ``s``: ``(s, p, t, d, payload)``
-    at the refined minimum."""
-    x, P, T = refined(shape, s[max(j - 1, 0)], s[min(j + 1, len(s) - 1)])
-    d, payload = distance(P)
-    k = int(np.argmin(d))
-    return float(x[k]), P[k], T[k], float(d[k]), payload[k]
+    return _Backbone(shape).refined(lo, hi, spacing)
 
 
 def _local_minima(d: np.ndarray) -> list[int]:
@@ -216,12 +228,13 @@ def clearance(shape, obstacles: Sequence[Obstacle]) -> tuple[float, float, np.nd
     """
     if not obstacles:
         return math.nan, math.nan, np.full(3, np.nan)
-    s, P, _ = densified(shape)
+    backbone = _Backbone(shape)
+    s, P, _ = backbone.densified(DENSIFY)
     best = (math.inf, math.nan, np.full(3, np.nan))
     for obs in obstacles:
         def signed(points, obs=obs):
             return obs.distance(points), points
-        x, _, _, d, p = _around(shape, s, int(np.argmin(obs.distance(P))), signed)
+        x, _, _, d, p = backbone.around(s, int(np.argmin(obs.distance(P))), signed)
         if d < best[0]:
             best = (d, x, p.copy())
     return best
@@ -233,13 +246,14 @@ def barrier_points(shape, obstacles: Sequence[Obstacle], count: int) -> list[flo
     closest first."""
     if not obstacles:
         return []
-    s, P, _ = densified(shape)
+    backbone = _Backbone(shape)
+    s, P, _ = backbone.densified(DENSIFY)
     keep = s > 0.0
     s, P = s[keep], P[keep]
 
     def signed(points):
         d = np.min(np.vstack([o.distance(points) for o in obstacles]), axis=0)
         return d, d
-    found = sorted((_around(shape, s, j, signed) for j in _local_minima(signed(P)[0])[:count]),
+    found = sorted((backbone.around(s, j, signed) for j in _local_minima(signed(P)[0])[:count]),
                    key=lambda f: f[3])
     return [f[0] for f in found]
