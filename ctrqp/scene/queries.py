@@ -69,9 +69,9 @@ class Contact:
         obstacle point (both found by a search, piecewise constant between its samples). Zero
         where :attr:`rho` is (tangent parallel to ``k``) or the point touches the cloud.
         """
-        nr = float(np.linalg.norm(np.cross(self.tangent, self.k)))
-        if not np.any(self.rho) or not self.distance > 1e-12 or not nr > 0.0:
+        if not np.any(self.rho) or not self.distance > 1e-12:  # rho != 0: |t x k| > 1e-9
             return np.zeros((3, Jp.shape[1]))
+        nr = float(np.linalg.norm(np.cross(self.tangent, self.k)))
         dt = np.cross(Jw.T, self.tangent).T
         dk = (Jp - np.outer(self.k, self.k @ Jp)) / self.distance
         dr = np.cross(dt.T, self.k).T + np.cross(self.tangent, dk.T).T
@@ -102,8 +102,9 @@ class CloudQuery:
         :attr:`Contact.active`."""
         backbone = _Backbone(shape)
         s, pos, _ = backbone.densified(DENSIFY)
-        s = s[s > 0.0]
-        d, _ = self._nearest(pos[len(pos) - len(s):])
+        keep = s > 0.0
+        s = s[keep]
+        d, _ = self._nearest(pos[keep])
         found = [backbone.around(s, j, self._nearest) for j in _local_minima(d)[:count]]
         return sorted((self._contact(x, p, t, int(o), dist, threshold)
                        for x, p, t, dist, o in found), key=lambda c: c.distance)
@@ -234,7 +235,7 @@ def clearance(shape, obstacles: Sequence[Obstacle]) -> tuple[float, float, np.nd
     for obs in obstacles:
         def signed(points, obs=obs):
             return obs.distance(points), points
-        x, _, _, d, p = backbone.around(s, int(np.argmin(obs.distance(P))), signed)
+        x, p, _, d, _ = backbone.around(s, int(np.argmin(obs.distance(P))), signed)
         if d < best[0]:
             best = (d, x, p.copy())
     return best
