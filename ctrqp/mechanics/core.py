@@ -46,7 +46,7 @@ from ctrqp.mechanics.jets import (
     pair_count,
     sparsity,
 )
-from ctrqp.mechanics.state import IP, ITH, state_size
+from ctrqp.mechanics.state import IP, ITH, segment_stiffness, state_size
 from ctrqp.mechanics.tableau import RK6
 
 TABLEAU = RK6
@@ -167,12 +167,7 @@ def rhs(T, y, d, g, tp, present, curved, M, R, wk, sp):
     sparsity(T, lj, M, sp, 0)
     for r in range(3):
         sparsity(T, iF + r, M, sp, 1 + r)
-    # stiffness sums over the present tubes
-    K = 0.0
-    for i in range(n):
-        if present[g, i]:
-            K += tp[i, 0]
-    invK = 1.0 / K
+    invK = 1.0 / segment_stiffness(tp, present, g)  # over the present tubes
     # u_1xy = (m_xy + sum_i [c theta_i, s theta_i] E I_i kappa_i) / sum E I_i
     jscale(T, ux, invK, y + im)
     jscale(T, uy, invK, y + im + 1)
@@ -351,11 +346,7 @@ def load_curvatures(tp, present, nominal, w):
     lever = 0.0
     for g in range(nseg - 1, -1, -1):
         lever += max(nominal[g], 0.0)
-        stiffness = 0.0
-        for i in range(tp.shape[0]):
-            if present[g, i]:
-                stiffness += tp[i, 0]
-        bends[g] = (moment + force * lever) / stiffness
+        bends[g] = (moment + force * lever) / segment_stiffness(tp, present, g)
     return bends
 
 

@@ -36,16 +36,7 @@ from ctrqp.mechanics.jets import (
     pair_count,
     sparsity,
 )
-from ctrqp.mechanics.state import IP, ITH, length_row
-
-
-@njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
-def _inverse_stiffness(tp, present, g):
-    K = 0.0
-    for i in range(tp.shape[0]):
-        if present[g, i]:
-            K += tp[i, 0]
-    return 1.0 / K
+from ctrqp.mechanics.state import IP, ITH, length_row, segment_stiffness
 
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
@@ -73,7 +64,7 @@ def rhs_values(T, y, d, g, tp, present, curved, wk):
     iF = 2 * n
     iuz = ITH + n - 1
     im = iuz + n
-    invK = _inverse_stiffness(tp, present, g)
+    invK = 1.0 / segment_stiffness(tp, present, g)
     L = T[lj, 0]
     mx = T[y + im, 0]
     my = T[y + im + 1, 0]
@@ -158,7 +149,7 @@ def rhs_tangent(T, y, d, g, tp, present, curved, M, R, wk, sp):
     im = iuz + n
     MX, MY, UZ1 = y + im, y + im + 1, y + iuz
     UX, UY, MZ, ULX, ULY, ULZ, RX, RY = wk, wk + 1, wk + 2, wk + 3, wk + 4, wk + 5, wk + 6, wk + 7
-    invK = _inverse_stiffness(tp, present, g)
+    invK = 1.0 / segment_stiffness(tp, present, g)
     L0 = T[lj, 0]
     ux, uy, mz = T[UX, 0], T[UY, 0], T[MZ, 0]
     uxL, uyL, uzL = T[ULX, 0], T[ULY, 0], T[ULZ, 0]

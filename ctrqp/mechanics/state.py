@@ -5,6 +5,8 @@ eq. boundary_definition), the segment-length jet in row :func:`length_row`, then
 blocks ``y`` (all jets), for ``n`` tubes::
 
     [R (9, row-major), p (3), theta_2..theta_n, u_1z..u_nz, m_x^b, m_y^b]
+
+and the one per-segment sum of the tube table the kernels share (:func:`segment_stiffness`).
 """
 
 from __future__ import annotations
@@ -31,6 +33,16 @@ def state_size(n):
 def length_row(n):
     """Row of the segment-length jet, after the ``3n + 8`` input rows."""
     return 3 * n + 8
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def segment_stiffness(tp, present, g):
+    """``sum E I`` over the tubes present on segment ``g`` (``tp[:, 0]`` is ``E I``)."""
+    K = 0.0
+    for i in range(tp.shape[0]):
+        if present[g, i]:
+            K += tp[i, 0]
+    return K
 
 
 @njit(cache=True)

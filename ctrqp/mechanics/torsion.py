@@ -36,6 +36,7 @@ from numba import njit
 
 from ctrqp.mechanics import core, reduced_frame
 from ctrqp.mechanics.jets import FASTMATH
+from ctrqp.mechanics.state import segment_stiffness
 
 __all__ = ["SWEEP", "SWEEP_HALVINGS", "SWEEP_ITER", "VALUES_BELOW", "integrate", "predict",
            "residual", "solve", "start", "twisted"]
@@ -59,10 +60,7 @@ def _coefficients(tp, present, curved, g, length, co):
     """Rows of ``co`` for segment ``g``: ``E I_i kappa_i / sum E I`` of the curved tubes,
     ``-length kappa_i E I_i / G J_i`` of the curved tubes, ``length`` where tube ``i`` is
     present (zeros elsewhere)."""
-    K = 0.0
-    for i in range(tp.shape[0]):
-        if present[g, i]:
-            K += tp[i, 0]
+    K = segment_stiffness(tp, present, g)
     for i in range(tp.shape[0]):
         bent = curved[g, i]
         co[0, i] = tp[i, 0] * tp[i, 2] / K if bent else 0.0
