@@ -20,7 +20,14 @@ from ctrqp.derivatives import kinematics_at
 from ctrqp.errors import ConfigurationError, TaskDefinitionError
 from ctrqp.scenario import load_scenario
 from ctrqp.scene import Sphere
-from ctrqp.scene.queries import REFINE_SPACING, barrier_points, clearance, densified, refined
+from ctrqp.scene.queries import (
+    REFINE_SPACING,
+    barrier_minima,
+    barrier_points,
+    clearance,
+    densified,
+    refined,
+)
 from ctrqp.tasks import (
     AdaptiveGain,
     BodyVelocity,
@@ -343,6 +350,12 @@ def test_refined_minima_bound_the_distance_error():
     dist, at, _ = clearance(shape, [ball])
     assert 0.0 <= dist - d <= bound and abs(at - z) <= REFINE_SPACING / 2
     assert abs(barrier_points(shape, [ball], 1)[0] - z) <= REFINE_SPACING / 2
+    (at_min, d_min), = barrier_minima(shape, [ball], 1)
+    assert at_min == barrier_points(shape, [ball], 1)[0] and 0.0 <= d_min - d <= bound
+    # the barrier takes that refined distance against its threshold
+    for threshold, near in ((d_min * (1 + 1e-9), [at_min]), (d_min * (1 - 1e-9), [])):
+        task = ObstacleAvoidance([ball], threshold=threshold, speed=0.001, mode="barrier")
+        assert task.barrier(shape) == near
 
 
 def test_densified_backbone_skips_a_repeated_sample(kins):

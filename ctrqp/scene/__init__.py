@@ -6,9 +6,16 @@ obstacles (solids with a signed distance and its normal, point clouds);
 recorder share, the clearance, and the barrier's points.
 """
 
-from ctrqp.scene.queries import CloudQuery, Contact, barrier_points, clearance, merged_cloud
+from ctrqp.scene.queries import (
+                                 CloudQuery,
+                                 Contact,
+                                 barrier_minima,
+                                 barrier_points,
+                                 clearance,
+                                 merged_cloud,
+)
 from ctrqp.scene.solids import Capsule, Cuboid, Obstacle, PointCloud, Sphere
 from ctrqp.scene.trajectory import Trajectory
 
 __all__ = ["Capsule", "CloudQuery", "Contact", "Cuboid", "Obstacle", "PointCloud", "Sphere",
-           "Trajectory", "barrier_points", "clearance", "merged_cloud"]
+           "Trajectory", "barrier_minima", "barrier_points", "clearance", "merged_cloud"]

@@ -4,8 +4,9 @@
   matched to their nearest points of an obstacle cloud with a k-d tree; local minima of that
   distance along the backbone are the :class:`Contact` s. The paper's obstacle rows and the
   recorded oriented VMI use this one implementation.
-* :func:`clearance` -- the signed backbone-obstacle distance, and :func:`barrier_points` --
-  its local minima along the backbone: where the obstacle barrier puts its rows.
+* :func:`clearance` -- the signed backbone-obstacle distance, and :func:`barrier_minima`
+  (:func:`barrier_points` their arc lengths) -- its local minima along the backbone: where the
+  obstacle barrier puts its rows.
 
 All three search the backbone densified between the integrator's samples
 (:func:`densified`: cubic Hermite interpolation of the positions with the exact tangents
@@ -28,8 +29,8 @@ from scipy.spatial import cKDTree
 from ctrqp.errors import SceneError
 from ctrqp.scene.solids import Obstacle
 
-__all__ = ["DENSIFY", "REFINE_SPACING", "CloudQuery", "Contact", "barrier_points", "clearance",
-           "densified", "merged_cloud", "refined"]
+__all__ = ["DENSIFY", "REFINE_SPACING", "CloudQuery", "Contact", "barrier_minima", "barrier_points",
+           "clearance", "densified", "merged_cloud", "refined"]
 
 
 def merged_cloud(obstacles: Sequence[Obstacle]) -> np.ndarray | None:
@@ -241,9 +242,9 @@ def clearance(shape, obstacles: Sequence[Obstacle]) -> tuple[float, float, np.nd
     return best
 
 
-def barrier_points(shape, obstacles: Sequence[Obstacle], count: int) -> list[float]:
-    """Arc lengths (m) of up to ``count`` local minima of the signed backbone-obstacle
-    distance along the densified backbone (the base point ``s = 0`` excluded), each refined,
+def barrier_minima(shape, obstacles: Sequence[Obstacle], count: int) -> list[tuple[float, float]]:
+    """``(s, d)`` of up to ``count`` local minima of the signed backbone-obstacle distance
+    ``d`` (m) along the densified backbone (the base point ``s = 0`` excluded), each refined,
     closest first."""
     if not obstacles:
         return []
@@ -257,4 +258,9 @@ def barrier_points(shape, obstacles: Sequence[Obstacle], count: int) -> list[flo
         return d, d
     found = sorted((backbone.around(s, j, signed) for j in _local_minima(signed(P)[0])[:count]),
                    key=lambda f: f[3])
-    return [f[0] for f in found]
+    return [(f[0], f[3]) for f in found]
+
+
+def barrier_points(shape, obstacles: Sequence[Obstacle], count: int) -> list[float]:
+    """Arc lengths (m) of :func:`barrier_minima`, closest first."""
+    return [s for s, _ in barrier_minima(shape, obstacles, count)]

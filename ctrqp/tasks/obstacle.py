@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ctrqp.errors import SceneError, TaskDefinitionError
-from ctrqp.scene.queries import CloudQuery, Contact, barrier_points, clearance, merged_cloud
+from ctrqp.scene.queries import CloudQuery, Contact, barrier_minima, clearance, merged_cloud
 from ctrqp.scene.solids import Obstacle, PointCloud
 from ctrqp.tasks.base import Equality, Inequality, Task, check_dt, check_gain, check_positive
 
@@ -52,12 +52,12 @@ class ObstacleAvoidance(Task):
         dropped where ``t`` is parallel to ``k`` (possible only at the tip).
     ``mode="barrier"`` (for the QP and the limit-safe closed forms; 0.1 name ``"inequality"``)
         at up to ``count`` local minima of the *signed* distance ``d`` along the backbone
-        (densified between its samples, :func:`ctrqp.scene.barrier_points`) that are closer
-        than ``threshold``, the row ``-n^T J_v q-dot <= approach_gain (d - safety_distance)
-        / dt`` with ``n`` the obstacle's outward normal there: no point approaches by more
-        than ``approach_gain`` of its remaining distance per step (to first order), and a
-        point inside is pushed out. In the control loop the step actually taken is checked
-        (:meth:`admits`): a step that ends inside an obstacle is halved and
+        (densified between its samples and refined, :func:`ctrqp.scene.barrier_minima`) that
+        are closer than ``threshold``, the row ``-n^T J_v q-dot <= approach_gain (d -
+        safety_distance) / dt`` with ``n`` the obstacle's outward normal there: no point
+        approaches by more than ``approach_gain`` of its remaining distance per step (to first
+        order), and a point inside is pushed out. In the control loop the step actually
+        taken is checked (:meth:`admits`): a step that ends inside an obstacle is halved and
         re-planned (:func:`ctrqp.control.control_step`); give ``safety_distance`` a little
         room (e.g. 0.5 mm) for the curvature of the obstacle and of the map.
     ``mode="both"``
@@ -139,10 +139,8 @@ class ObstacleAvoidance(Task):
             return []
         if self._barrier is not None and self._barrier[0] is shape:
             return self._barrier[1]
-        pts = barrier_points(shape, self.solids, self.count)
-        pos = np.array([np.interp(s, shape.s, shape.positions[:, k]) for s in pts
-                        for k in range(3)]).reshape(-1, 3)
-        near = [s for s, p in zip(pts, pos, strict=True) if self._nearest(p)[0] < self.threshold]
+        near = [s for s, d in barrier_minima(shape, self.solids, self.count)
+                if d < self.threshold]
         self._barrier = (shape, near)
         return near
 
