@@ -203,6 +203,18 @@ def first_pass(Y, b, Yp, m):
 
 
 @njit(cache=True)
+def second_seeds(Z, m, m2):
+    """Seeds of pass 2: the total directions ``d_k = [e_k; Z_k]``, ``k < m2``, as the columns
+    of an ``(m + n + 2) x m2`` array (``Z = d y_u(0) / d(q, w)`` of :func:`first_pass`)."""
+    S1 = np.zeros((m + Z.shape[0], m2))
+    for k in range(m2):
+        S1[k, k] = 1.0
+        for r in range(Z.shape[0]):
+            S1[m + r, k] = Z[r, k]
+    return S1
+
+
+@njit(cache=True)
 def second_pass(Y2, b2, Yp2, states, Bu, index, nq, m):
     """After pass 2 (second order along the ``m`` total directions): ``d^2 y_u(0) / dx_a dx_b
     = -B_u^-1 b_xx``, the total second derivatives of every state and their twist / position
@@ -288,8 +300,7 @@ def propagate(shape: Shape, integrate, *, hessians: Hessians = False,
     if hessians:
         # pass 2: second order along the total directions d_k = [e_k; Z_k] (q only for "J")
         m2 = nq if hessians == JACOBIAN_ONLY else m
-        S1 = np.vstack([np.eye(m)[:, :m2], Z[:, :m2]])
-        Y2, b2, Yp2, evals2 = integrate(S1, nq, pts[order])
+        Y2, b2, Yp2, evals2 = integrate(second_seeds(Z, m, m2), nq, pts[order])
         evals += evals2
         second, second_p = second_pass(Y2, b2, np.ascontiguousarray(Yp2[back]), states,
                                        np.ascontiguousarray(b[:, 1 + m:]), pair_index(nq, m2),
@@ -303,6 +314,39 @@ def propagate(shape: Shape, integrate, *, hessians: Hessians = False,
                       points=pts, point_positions=point_p, point_rotations=point_R,
                       point_J=point_J, point_Jp=point_Jp, point_dJ=point_dJ,
                       point_dJp=point_dJp, rhs_evaluations=int(evals), dyu_dx=Z)
+
+
+@njit(cache=True)
+def tip_sets(tp, qs, ws, yus, tips, bounds, max_step, index, m2):
+    """The tip's ``J``, ``C``, ``Jp``, ``Cp``, ``dJ`` and ``dC`` of many solved rows in one
+    call, exactly as :func:`kinematics_at` computes them from a kept first pass (the same
+    kernels with the same arguments: the same bits): ``tips[i]``, ``bounds[i]`` are row
+    ``i``'s tip and boundary jets along every input (:meth:`Shape.first_pass
+    <ctrqp.mechanics.shape.Shape.first_pass>`) at its unknowns ``yus[i]``; ``index`` is
+    :func:`pair_index` ``(nq, m2)``; ``m2 = 2n + 6`` gives ``dJ`` and ``dC``, ``m2 = 2n``
+    ``dJ`` alone (``dC`` left zero), ``m2 = 0`` no second pass. Arrays with the rows first."""
+    count, nq = qs.shape
+    m = nq + 6
+    empty = np.zeros((0, tips.shape[1], tips.shape[2]))
+    no_points = np.zeros(0)
+    J, C = np.zeros((count, 6, nq)), np.zeros((count, 6, 6))
+    Jp, Cp = np.zeros((count, 3, nq)), np.zeros((count, 3, 6))
+    dJ, dC = np.zeros((count, 6, nq, nq)), np.zeros((count, 6, 6, nq))
+    for i in range(count):
+        Z, states, first, first_p = first_pass(tips[i], bounds[i], empty, m)
+        J[i], C[i], Jp[i], Cp[i] = first[0, :, :nq], first[0, :, nq:], first_p[0, :, :nq], \
+            first_p[0, :, nq:]
+        if m2 == 0:
+            continue
+        Y2, b2, Yp2, _, _, _ = core.evaluate_nodes(tp, qs[i], ws[i], yus[i],
+                                                   second_seeds(Z, m, m2), nq, no_points,
+                                                   max_step, False)
+        second, _ = second_pass(Y2, b2, Yp2, states, np.ascontiguousarray(bounds[i][:, 1 + m:]),
+                                index, nq, m2)
+        dJ[i] = second[0, :, :nq]
+        if m2 == m:
+            dC[i] = second[0, :, nq:]
+    return J, C, Jp, Cp, dJ, dC
 
 
 def with_stability(kin: Kinematics) -> Kinematics:

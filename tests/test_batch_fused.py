@@ -10,6 +10,7 @@ import pytest
 
 import ctrqp
 import ctrqp.batch as cb
+from ctrqp import manipulability as mi
 from ctrqp.batch import status as st
 from ctrqp.mechanics.shooting import solve_shape, stable_search
 from ctrqp.mechanics.sweep import cold_shapes
@@ -96,6 +97,36 @@ def test_bad_rows_between_swept_rows_keep_their_status(robot, qs):
     frame = cb.evaluate(robot, bad, w, ("tip",), engine="serial", progress=False)
     assert np.array_equal(frame["status"], out["status"])
     assert np.allclose(frame["tip"], out["tip"], rtol=0, atol=1e-10, equal_nan=True)
+
+
+@pytest.mark.parametrize("names", [("J", "C", "dJ", "dC", "vmi", "tip"), ("dJ", "cmi")],
+                         ids=["hessian-set", "jacobian-only"])
+def test_second_order_maps_are_the_rows_kinematics_bit_for_bit(robot, qs, names):
+    """A map of the second order takes its cold rows' kinematics from the kept first passes in
+    one call (``derivatives.tip_sets``): the same bits as ``kinematics_at`` of each row's
+    cold solve (``hessians=True``, or ``"J"`` without ``dC``), loaded rows (row by row)
+    included."""
+    from ctrqp.derivatives import JACOBIAN_ONLY, kinematics_at
+
+    rows = qs[:24]
+    w = np.zeros((len(rows), 6))
+    w[[4, 11], 2] = -0.05
+    out = cb.evaluate(robot, rows, w, names, engine="serial", progress=False)
+    hessians = True if "dC" in names else JACOBIAN_ONLY
+    kept = cold_shapes(robot, rows, ~np.any(w != 0.0, axis=1), first=True)
+    assert sum(s is not None and s.first_pass is not None for s in kept) > len(rows) // 2
+    for i, q in enumerate(rows):
+        shape = solve_shape(robot, q, w[i], check_stability=False)
+        if not shape.stable:
+            shape = stable_search(robot, q, w[i], shape)
+        kin = kinematics_at(shape, hessians=hessians)
+        assert np.array_equal(out["dJ"][i], kin.dJ)
+        for name in set(names) & {"J", "C", "dC"}:
+            assert np.array_equal(out[name][i], getattr(kin, name)), name
+        for name, value in (("vmi", mi.vmi(kin.Jp).value), ("cmi", mi.cmi(kin.Cp[:, :3]).value),
+                            ("tip", shape.tip_position)):
+            if name in names:
+                assert np.array_equal(out[name][i], value), name
 
 
 def test_frame_maps_take_unloaded_rows_without_the_full_model(robot, qs):

@@ -9,7 +9,9 @@ the runs of a chain that chord or Newton iterations finish), each with the same 
 no convergence, unstable equilibria) row by row through
 :func:`~ctrqp.mechanics.shooting.solve_shape`. The quantities come from
 :func:`ctrqp.derivatives.kinematics_at` and :mod:`ctrqp.manipulability` (through
-:data:`~ctrqp.batch.quantities.QUANTITIES`).
+:data:`~ctrqp.batch.quantities.QUANTITIES`); in a map of the second order, the kinematics of
+the rows whose cold solve kept its first pass come from one call over the chunk
+(:func:`ctrqp.derivatives.tip_sets`, the same bits).
 
 A cold map of quantities of :data:`ARC_QUANTITIES` alone (the tip frame, ``J`` and the VMIs)
 takes its unloaded rows without the full model: those that nothing twists (no two curved
@@ -52,7 +54,7 @@ import numpy as np
 
 from ctrqp.batch import status as st
 from ctrqp.batch.quantities import FIRST, QUANTITIES, SECOND, columns, order_needed
-from ctrqp.derivatives import JACOBIAN_ONLY, Hessians, kinematics_at
+from ctrqp.derivatives import JACOBIAN_ONLY, Hessians, kinematics_at, pair_index, tip_sets
 from ctrqp.errors import ConfigurationError, ConvergenceError, CtrqpError, CtrqpWarning
 from ctrqp.mechanics.arcs import untwisted_jacobians, untwisted_poses
 from ctrqp.mechanics.conjugate import MAX_PHASE_STEP
@@ -122,13 +124,15 @@ def _solve(robot, q, w, prev: Shape | None, start: str) -> tuple[Shape, int]:
     return cold, st.BRANCH
 
 
-def _fill(out: dict, i: int, names: Sequence[str], shape: Shape, hessians: int,
+def _wanted(names: Sequence[str]) -> Hessians:
+    """What ``hessians`` a map of ``names`` that needs the second order asks for."""
+    return True if "dC" in names else JACOBIAN_ONLY
+
+
+def _fill(out: dict, i: int, names: Sequence[str], shape: Shape, kin,
           directions: Mapping[str, np.ndarray]) -> bool:
-    """Write the quantities of row ``i``; False when one of them failed (left NaN)."""
-    wanted: Hessians = False
-    if hessians == SECOND:
-        wanted = True if "dC" in names else JACOBIAN_ONLY
-    kin = kinematics_at(shape, hessians=wanted) if hessians >= FIRST else None
+    """Write the quantities of row ``i`` from its ``shape`` and tip kinematics ``kin``;
+    False when one of them failed (left NaN)."""
     ok = True
     for name in names:
         try:
@@ -136,6 +140,47 @@ def _fill(out: dict, i: int, names: Sequence[str], shape: Shape, hessians: int,
         except CtrqpError:
             ok = False
     return ok
+
+
+def _kept_kinematics(robot, shapes: Mapping[int, tuple[Shape, tuple]], names: Sequence[str]
+                     ) -> dict:
+    """The tip kinematics of the rows ``{row: (shape, first pass)}`` (the first pass its solve
+    kept, :meth:`Shape.first_pass`) of a map of the second order, in one numba call
+    (:func:`ctrqp.derivatives.tip_sets`: the same bits as :func:`kinematics_at` row by
+    row), as ``{row: kin}`` with the attributes the quantities read."""
+    rows = list(shapes)
+    if not rows:
+        return {}
+    nq = robot.dof
+    m2 = nq + 6 if _wanted(names) is True else nq
+    got = [shapes[i][0] for i in rows]
+    kept = [shapes[i][1] for i in rows]
+    J, C, Jp, Cp, dJ, dC = tip_sets(
+        robot.tube_table, np.array([g.q for g in got]), np.array([g.wrench for g in got]),
+        np.array([g.y_u0 for g in got]), np.array([k[0] for k in kept]),
+        np.array([k[1] for k in kept]), robot.max_step, pair_index(nq, m2), m2)
+    return {i: SimpleNamespace(J=J[k], C=C[k], Jp=Jp[k], Cp=Cp[k], dJ=dJ[k],
+                               dC=dC[k] if m2 > nq else None) for k, i in enumerate(rows)}
+
+
+def _write(robot, out: dict, solved: Mapping[int, tuple[Shape, int]], names: Sequence[str],
+           directions: Mapping[str, np.ndarray]) -> None:
+    """Write the quantities, status and residual of the solved rows ``{row: (shape, code)}``:
+    in a map of the second order the rows whose solve kept its first pass in one call
+    (:func:`_kept_kinematics`), the others row by row (:func:`kinematics_at`)."""
+    order = order_needed(names)
+    batched = _kept_kinematics(robot, {i: (shape, kept) for i, (shape, _) in solved.items()
+                                       if (kept := shape.first_pass) is not None}, names) \
+        if order == SECOND else {}
+    for i, (shape, code) in solved.items():
+        kin = batched.get(i)
+        if kin is None and order >= FIRST:
+            kin = kinematics_at(shape, hessians=_wanted(names) if order == SECOND else False)
+        if not _fill(out, i, names, shape, kin, directions):
+            code = st.QUANTITY_FAILED
+        elif code == st.OK and not shape.stable:
+            code = st.UNSTABLE
+        out["status"][i], out["residual"][i] = code, shape.residual
 
 
 def _empty(names: Sequence[str], n: int, m: int) -> dict[str, np.ndarray]:
@@ -245,6 +290,7 @@ def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequ
     stops = chain | (checks != st.OK)
     tried = np.full(m, start != "warm")
     prev: Shape | None = None
+    solved: dict[int, tuple[Shape, int]] = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CtrqpWarning)  # stability is a column, not a warning
         for i in range(m):
@@ -269,10 +315,7 @@ def evaluate_chunk(robot, qs: np.ndarray, wrenches: np.ndarray, quantities: Sequ
             except ConvergenceError as exc:
                 out["status"][i], out["residual"][i], prev = st.NO_EQUILIBRIUM, exc.residual, None
                 continue
-            if not _fill(out, i, names, shape, order, dirs):
-                code = st.QUANTITY_FAILED
-            elif code == st.OK and not shape.stable:
-                code = st.UNSTABLE
-            out["status"][i], out["residual"][i], prev = code, shape.residual, shape
+            solved[i], prev = (shape, code), shape
+        _write(robot, out, solved, names, dirs)
     out["converged"][:] = st.converged(out["status"])
     return out
