@@ -316,17 +316,13 @@ class RobotDescription:
         q[1::2] = ends - self.lengths
         return self.check_q(q, strict=strict)
 
-    @functools.cached_property
-    def _sample_box(self) -> tuple[np.ndarray, np.ndarray]:
-        """:attr:`gamma_bounds` with ``gamma_i <= l_i``, computed once (never written to)."""
-        lo, hi = self.gamma_bounds
-        return lo, np.minimum(hi, self.lengths)
-
     def _sample_bounds(self, gamma_range: tuple[float, float] | None) -> tuple[np.ndarray,
                                                                               np.ndarray]:
-        lo, hi = self._sample_box
+        lo, hi = self.gamma_bounds
         if gamma_range is not None:
-            lo, hi = np.maximum(lo, gamma_range[0]), np.minimum(hi, gamma_range[1])
+            lo = np.maximum(lo, gamma_range[0])
+            hi = np.minimum(hi, gamma_range[1])
+        hi = np.minimum(hi, self.lengths)
         if np.any(lo > hi):
             raise ConfigurationError(f"no exposed lengths in [{lo.tolist()}, {hi.tolist()}] m")
         return lo, hi
@@ -349,12 +345,13 @@ class RobotDescription:
         """``count`` joint vectors (``count x 2n``), bit for bit those of ``count`` calls of
         :meth:`random_q` with ``rng`` (and ``rng`` left in the same state), drawn at once
         where no sample is rejected (with :attr:`ordered_bases` none is), else one by one."""
-        lo, hi, n = *self._sample_bounds(gamma_range), self.n
-        state = None if self.ordered_bases else rng.bit_generator.state
+        lo, hi = self._sample_bounds(gamma_range)
+        n = self.n
+        state = rng.bit_generator.state
         u = rng.random((count, 2 * n))
         gamma = lo + (hi - lo) * u[:, :n]
         ends = np.cumsum(gamma[:, ::-1], axis=1)[:, ::-1]
-        if state is not None and not np.all(ends <= self.lengths):
+        if not np.all(ends <= self.lengths):
             rng.bit_generator.state = state
             return np.array([self.random_q(rng, gamma_range=gamma_range,
                                            alpha_range=alpha_range) for _ in range(count)])
