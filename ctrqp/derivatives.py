@@ -324,7 +324,7 @@ def tip_sets(tp, qs, ws, yus, tips, bounds, max_step, index, m2):
     ``i``'s tip and boundary jets along every input (:meth:`Shape.first_pass
     <ctrqp.mechanics.shape.Shape.first_pass>`) at its unknowns ``yus[i]``; ``index`` is
     :func:`pair_index` ``(nq, m2)``; ``m2 = 2n + 6`` gives ``dJ`` and ``dC``, ``m2 = 2n``
-    ``dJ`` alone (``dC`` left zero), ``m2 = 0`` no second pass. Arrays with the rows first."""
+    ``dJ`` alone (``dC`` left zero). Arrays with the rows first."""
     count, nq = qs.shape
     m = nq + 6
     empty = np.zeros((0, tips.shape[1], tips.shape[2]))
@@ -336,8 +336,6 @@ def tip_sets(tp, qs, ws, yus, tips, bounds, max_step, index, m2):
         Z, states, first, first_p = first_pass(tips[i], bounds[i], empty, m)
         J[i], C[i], Jp[i], Cp[i] = first[0, :, :nq], first[0, :, nq:], first_p[0, :, :nq], \
             first_p[0, :, nq:]
-        if m2 == 0:
-            continue
         Y2, b2, Yp2, _, _, _ = core.evaluate_nodes(tp, qs[i], ws[i], yus[i],
                                                    second_seeds(Z, m, m2), nq, no_points,
                                                    max_step, False)

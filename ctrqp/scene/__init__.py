@@ -7,12 +7,12 @@ recorder share, the clearance, and the barrier's points.
 """
 
 from ctrqp.scene.queries import (
-                                 CloudQuery,
-                                 Contact,
-                                 barrier_minima,
-                                 barrier_points,
-                                 clearance,
-                                 merged_cloud,
+    CloudQuery,
+    Contact,
+    barrier_minima,
+    barrier_points,
+    clearance,
+    merged_cloud,
 )
 from ctrqp.scene.solids import Capsule, Cuboid, Obstacle, PointCloud, Sphere
 from ctrqp.scene.trajectory import Trajectory
