@@ -203,6 +203,14 @@ def first_pass(Y, b, Yp, m):
 
 
 @njit(cache=True)
+def tip_columns(X, nq):
+    """The tip's columns of ``X`` (row 0 of the states, then the inputs, as :func:`first_pass`
+    and :func:`second_pass` return them) split into the joints' and the wrench's: ``J, C``
+    from the twists, ``dJ, dC`` from their q-derivatives (views)."""
+    return X[0, :, :nq], X[0, :, nq:]
+
+
+@njit(cache=True)
 def second_seeds(Z, m, m2):
     """Seeds of pass 2: the total directions ``d_k = [e_k; Z_k]``, ``k < m2``, as the columns
     of an ``(m + n + 2) x m2`` array (``Z = d y_u(0) / d(q, w)`` of :func:`first_pass`)."""
@@ -291,7 +299,7 @@ def propagate(shape: Shape, integrate, *, hessians: Hessians = False,
     Y, b, Yp, evals = integrate(np.eye(nx), 0, pts[order])
     Yp = np.ascontiguousarray(Yp[back])
     Z, states, first, first_p = first_pass(Y, b, Yp, m)
-    J, C, Jp, Cp = first[0, :, :nq], first[0, :, nq:], first_p[0, :, :nq], first_p[0, :, nq:]
+    (J, C), (Jp, Cp) = tip_columns(first, nq), tip_columns(first_p, nq)
     point_J, point_Jp = first[1:, :, :nq], first_p[1:, :, :nq]
     point_R = Yp[:, 0:9, 0].reshape(-1, 3, 3)
     point_p = Yp[:, 9:12, 0].copy()
@@ -305,9 +313,9 @@ def propagate(shape: Shape, integrate, *, hessians: Hessians = False,
         second, second_p = second_pass(Y2, b2, np.ascontiguousarray(Yp2[back]), states,
                                        np.ascontiguousarray(b[:, 1 + m:]), pair_index(nq, m2),
                                        nq, m2)
-        dJ, dJp = second[0, :, :nq], second_p[0, :, :nq]
-        if m2 == m:
-            dC, dCp = second[0, :, nq:], second_p[0, :, nq:]
+        (dJ, dC), (dJp, dCp) = tip_columns(second, nq), tip_columns(second_p, nq)
+        if m2 != m:
+            dC = dCp = None
         point_dJ, point_dJp = second[1:, :, :nq], second_p[1:, :, :nq]
 
     return Kinematics(shape=shape, J=J, C=C, Jp=Jp, Cp=Cp, dJ=dJ, dC=dC, dJp=dJp, dCp=dCp,
@@ -334,16 +342,16 @@ def tip_sets(tp, qs, ws, yus, tips, bounds, max_step, index, m2):
     dJ, dC = np.zeros((count, 6, nq, nq)), np.zeros((count, 6, 6, nq))
     for i in range(count):
         Z, states, first, first_p = first_pass(tips[i], bounds[i], empty, m)
-        J[i], C[i], Jp[i], Cp[i] = first[0, :, :nq], first[0, :, nq:], first_p[0, :, :nq], \
-            first_p[0, :, nq:]
+        J[i], C[i] = tip_columns(first, nq)
+        Jp[i], Cp[i] = tip_columns(first_p, nq)
         Y2, b2, Yp2, _, _, _ = core.evaluate_nodes(tp, qs[i], ws[i], yus[i],
                                                    second_seeds(Z, m, m2), nq, no_points,
                                                    max_step, False)
         second, _ = second_pass(Y2, b2, Yp2, states, np.ascontiguousarray(bounds[i][:, 1 + m:]),
                                 index, nq, m2)
-        dJ[i] = second[0, :, :nq]
+        dJ[i], dC_i = tip_columns(second, nq)
         if m2 == m:
-            dC[i] = second[0, :, nq:]
+            dC[i] = dC_i
     return J, C, Jp, Cp, dJ, dC
 
 
