@@ -196,3 +196,29 @@ def test_chord_with_broyden_updates_reaches_the_newton_solution():
                                               robot.max_step)[4]
     ref = core.newton(tp, q1, w, yu0, robot.max_step, 1e-12, 30, 20)[0]
     np.testing.assert_allclose(yu, ref, atol=1e-9)
+
+
+def _residual(tp, q, w, yu, max_step):
+    b = core.evaluate(tp, q, w, yu, np.zeros((17, 0)), 0, np.zeros(0), max_step)[1]
+    return np.max(np.abs(b[:, 0]))
+
+
+def test_chord_that_gives_up_returns_its_best_iterate():
+    """Where the iterations stop short of the tolerance, they return the iterate of least
+    residual (Newton goes on from there): after one iteration that halves the residual, that
+    iterate; where the first step makes the residual grow (a Jacobian of the wrong sign), the
+    start itself."""
+    robot = ctrqp.paper_robot()
+    tp, ms = robot.tube_table, robot.max_step
+    q0 = robot.q_from([1.0, -0.5, 2.5], [0.0312, 0.0347, 0.0523])
+    w = np.array([0.05, -0.1, -0.2, 1e-3, 0.0, -1e-3])
+    yu0, _, _, B, _, _, ok0, _ = core.newton(tp, q0, w, np.zeros(5), ms, 1e-10, 30, 20)
+    assert ok0
+    q1 = q0 + np.array([0.01, -5e-4, -0.0075, 7.5e-4, 0.005, 2.5e-4])
+    start = _residual(tp, q1, w, yu0, ms)
+    yu, res, its, _, _, ok = core.chord(tp, q1, w, yu0, B, ms, 1e-10, 1)
+    assert not ok and its == 1 and res < 0.5 * start
+    assert res == _residual(tp, q1, w, yu, ms)
+    yu, res, its, _, _, ok = core.chord(tp, q1, w, yu0, -B, ms, 1e-10, 10)
+    assert not ok and its == 1
+    assert np.array_equal(yu, yu0) and res == start

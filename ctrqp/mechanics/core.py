@@ -728,11 +728,14 @@ def chord(tp, q, w, yu0, B, max_step, tol, max_iter):
     ``B += (db - B dy) dy^T / dy^T dy``, which keeps the convergence fast where the chord
     method (``B`` fixed) slows down. Gives up (``converged = False``) as soon as the residual
     does not fall by :data:`CHORD_RATE` per iteration. Returns ``(yu, residual, iterations,
-    path, rhs_evaluations, converged)``."""
+    path, rhs_evaluations, converged)``; where they give up, ``yu`` and ``residual`` are those
+    of the iterate with the least residual (``yu0`` and ``inf`` if none was finite), the
+    start for Newton."""
     n = tp.shape[0]
     S0 = np.zeros((3 * n + 8, 0))
     points = np.zeros(0)
     yu = yu0.copy()
+    best_yu = yu0.copy()
     Bk = B.copy()
     r_prev = np.zeros(n + 2)
     step = np.zeros(n + 2)
@@ -746,12 +749,15 @@ def chord(tp, q, w, yu0, B, max_step, tol, max_iter):
         for k in range(r.shape[0]):
             a = abs(r[k])
             if not a <= 1e300:
-                return yu, np.inf, it, path, total, False
+                return best_yu, prev, it, path, total, False
             norm = max(norm, a)
         if norm <= tol:
             return yu, norm, it, path, total, True
         if not norm < CHORD_RATE * prev or it == max_iter:
-            return yu, norm, it, path, total, False
+            if norm < prev:
+                return yu, norm, it, path, total, False
+            return best_yu, prev, it, path, total, False
+        best_yu = yu
         if it > 0:  # Broyden's update with the last step
             Bk += np.outer(r - r_prev - Bk @ step, step) / (step @ step)
         prev = norm

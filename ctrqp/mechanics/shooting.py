@@ -7,7 +7,8 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
    value-only integrations (several times cheaper), while they converge fast;
 1. damped Newton with the exact residual Jacobian ``B_u`` (first-order jets) and a
    backtracking line search, from ``guess`` (a previous :class:`Shape` or ``y_u0``: the
-   warm start follows the equilibrium branch it is given) or, cold and unloaded, from the
+   warm start follows the equilibrium branch it is given; after stage 0, from its iterate of
+   least residual) or, cold and unloaded, from the
    solution of the problem reduced to torsion (:mod:`ctrqp.mechanics.torsion`: zero base
    moment, the base torsions of the unloaded equilibrium; ``y_u0 = 0`` where nothing twists
    or that reduced Newton fails -- deterministic), which Newton usually accepts without an
@@ -106,8 +107,8 @@ def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
         res = search.record(chord(robot, q, w, yu, guess.chord_matrix))
     if not converged(res):
         method = "newton"
-    if not converged(res) and (guess is not None or not loaded):
-        res = search.newton(robot, q, w, unloaded_start)
+    if not converged(res) and (guess is not None or not loaded):  # from the chord's best
+        res = search.newton(robot, q, w, unloaded_start if res is None else res[0])
     if not converged(res) and loaded:
         method = "continuation"
         res, stall = continuation(robot, q, w, unloaded_start, search)

@@ -136,13 +136,14 @@ warm starts of the honest benchmark set finish without Newton (68 % with 6)."""
 
 def chord(robot, q, w, yu, B):
     """Chord iterations from a neighbouring shape's ``B_u``, packed like a Newton result (the
-    matrix kept is ``B``); ``None`` when they do not converge fast."""
+    matrix kept is ``B``); where they do not converge fast, the result is not converged and
+    carries their best iterate, from which Newton goes on; ``None`` for a singular ``B``."""
     try:
         out = core.chord(robot.tube_table, q, w, yu, B, robot.max_step, TOLERANCE, CHORD_ITER)
     except np.linalg.LinAlgError:  # singular B
         return None
     yu, residual, iterations, path, evals, ok = out
-    return (yu, residual, iterations, B, path, evals, ok, None) if ok else None
+    return yu, residual, iterations, B, path, evals, ok, None
 
 
 def ramp(robot, q, w, res, lam, search):

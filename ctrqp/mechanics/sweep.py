@@ -128,20 +128,23 @@ def cold_rows(tp, qs, todo, max_step, tol, max_iter, max_phase_step, first):
 
 @njit(cache=True)
 def _warm(tp, q, w, yu, B, max_step, tol, chord_iter, max_iter):
-    """Chord iterations from ``(yu, B)``, else Newton from ``yu``: ``(method code or -1,
+    """Chord iterations from ``(yu, B)``, else Newton from their best iterate (from ``yu``
+    where ``B`` is singular): ``(method code or -1,
     y_u(0), residual, iterations, matrix kept, path, evaluations, Jacobi fields at the nodes
     (Newton; none after chord iterations))``."""
     NS = state_size(tp.shape[0])
     none = np.zeros((0, NS, tp.shape[0] + 3))
+    start = yu
     try:
         yc, rc, itc, pc, evc, ok = core.chord(tp, q, w, yu, B, max_step, tol, chord_iter)
         if ok:
             return 0, yc, rc, itc, B, pc, evc, none
+        start = yc
     except Exception:  # a singular B
         pass
     try:
-        yn, rn, itn, Bn, pn, evn, ok, nodes = core.newton(tp, q, w, yu, max_step, tol, max_iter,
-                                                          20)
+        yn, rn, itn, Bn, pn, evn, ok, nodes = core.newton(tp, q, w, start, max_step, tol,
+                                                          max_iter, 20)
         if ok:
             return 1, yn, rn, itn, Bn, pn, evn, nodes
     except Exception:
