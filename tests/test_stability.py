@@ -552,3 +552,25 @@ def test_elastic_stability_is_a_task_file_type():
 
     assert task_types()["elastic_stability"] is ElasticStability
     assert ElasticStability.needs_stability and not ElasticStability.needs_hessians
+
+
+def test_generalized_eigenvalues_are_scipys():
+    """The direct LAPACK call of the non-conservative count gives SciPy's eigenvalues bit for
+    bit, infinite ones (singular B) included, and refuses NaN."""
+    import scipy.linalg
+
+    rng = np.random.default_rng(7)
+    for k in range(200):
+        A, B = rng.standard_normal((2, 5, 5))
+        if k % 4 == 0:
+            B[:, k % 5] = 0.0  # an infinite eigenvalue
+        ref = scipy.linalg.eigvals(A, B)
+        got = stability.generalized_eigenvalues(A, B)
+        assert np.array_equal(np.isinf(got), np.isinf(ref))
+        assert np.array_equal(got[~np.isinf(got)], ref[~np.isinf(ref)])
+        if k % 4 == 0:
+            assert np.isinf(got).any()
+    A = np.eye(5)
+    A[2, 2] = np.nan
+    with pytest.raises(ValueError, match="infs or NaNs"):
+        stability.generalized_eigenvalues(A, np.eye(5))

@@ -114,9 +114,34 @@ def elastic_stability(shape: Shape, *, samples: int | None = None,
         K = np.zeros((n + 2, n + 2))
         K[:3, :3] = 0.5 * np.array([[0.0, mu[2], -mu[1]], [-mu[2], 0.0, mu[0]],
                                     [mu[1], -mu[0], 0.0]]) / np.outer(scale[:3], scale[:3])
-        lam = scipy.linalg.eigvals(P + K @ X, X)
+        lam = generalized_eigenvalues(P + K @ X, X)
         negative = int(np.count_nonzero(np.isfinite(lam) & (lam.real < 0.0)))
     return stability_of(int(conjugate), int(negative), float(det))
+
+
+def generalized_eigenvalues(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """The eigenvalues ``lambda`` of ``A v = lambda B v`` (``inf`` where only ``B`` is
+    singular along ``v``, NaN where both are): LAPACK's ``dggev`` called as
+    :func:`scipy.linalg.eigvals` calls it (the workspace query, then the values alone), the
+    same numbers without its wrappers, which took about 70 of its 80 us on the 5 x 5 tip
+    matrices of the test."""
+    if not (np.isfinite(A).all() and np.isfinite(B).all()):
+        raise ValueError("generalized eigenvalues: the matrices must not contain infs or NaNs")
+    ggev = _GGEV[0]
+    lwork = int(ggev(A, B, lwork=-1)[-2][0].real)
+    alphar, alphai, beta, _, _, _, info = ggev(A, B, 0, 0, lwork)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"generalized eigenvalues: LAPACK dggev info = {info}")
+    alpha = alphar + 1j * alphai
+    lam = np.full(alpha.shape, np.inf, dtype=alpha.dtype)
+    finite = beta != 0.0
+    lam[finite] = alpha[finite] / beta[finite]
+    lam[~finite & (alpha == 0.0)] = np.nan
+    return lam
+
+
+_GGEV = scipy.linalg.get_lapack_funcs(("ggev",), (np.zeros((1, 1)), np.zeros((1, 1))))
+"""LAPACK's double-precision ``ggev`` (:func:`generalized_eigenvalues`)."""
 
 
 def stability_of(conjugate: int, negative: int, det: float) -> Stability:
