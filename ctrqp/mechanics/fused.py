@@ -42,8 +42,13 @@ from ctrqp.mechanics.state import IP, ITH, length_row, segment_stiffness
 @njit(cache=True, fastmath=FASTMATH, _nrt=NRT)
 def rhs(T, y, d, g, tp, present, curved, M, R, wk, sp):
     """``T[d:d+NS] = L f(T[y:y+NS])`` on segment ``g`` in jets along ``M`` directions with
-    the pairs of the first ``R`` (``M = 0``: values only); specialised for the passes of a
-    three-tube robot's kinematics (first order along every input, second order)."""
+    the pairs of the first ``R`` (``M = 0``: values only); specialised (constant ``M`` and
+    ``R``) for the passes of a three-tube robot: the kinematics' first order along every
+    input (17) and second order along the joints and the wrench (12, 6) or the joints alone
+    (6, 6: ``hessians="J"``, a VMI stack's control step), and the shooting unknowns (5:
+    Newton's iterations and the Jacobi test). With constant bounds the passes over the
+    columns compile to straight vector code: the integration along the 5 unknowns with the
+    grid nodes took 91-98 against 129 us per configuration (same bits)."""
     rhs_values(T, y, d, g, tp, present, curved, wk)
     if M == 0:
         return
@@ -51,6 +56,10 @@ def rhs(T, y, d, g, tp, present, curved, M, R, wk, sp):
         rhs_tangent(T, y, d, g, tp, present, curved, 12, 6, wk, sp)
     elif tp.shape[0] == 3 and R == 0 and M == 17:
         rhs_tangent(T, y, d, g, tp, present, curved, 17, 0, wk, sp)
+    elif tp.shape[0] == 3 and R == 6 and M == 6:
+        rhs_tangent(T, y, d, g, tp, present, curved, 6, 6, wk, sp)
+    elif tp.shape[0] == 3 and R == 0 and M == 5:
+        rhs_tangent(T, y, d, g, tp, present, curved, 5, 0, wk, sp)
     else:
         rhs_tangent(T, y, d, g, tp, present, curved, M, R, wk, sp)
 
