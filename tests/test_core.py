@@ -83,7 +83,7 @@ def test_sparse_product_equals_dense(rng, dirs):
     np.testing.assert_allclose(T[4], T[3], rtol=1e-14, atol=1e-14)
 
 
-@pytest.mark.parametrize(("m", "r"), [(0, 0), (5, 0), (17, 0), (12, 6), (7, 3), (9, 9)])
+@pytest.mark.parametrize(("m", "r"), [(0, 0), (5, 0), (17, 0), (12, 6), (6, 6), (7, 3), (9, 9)])
 def test_fused_rhs_equals_generic_jets(rng, m, r):
     """The hand-fused kernels (values, first order, second order) against the generic jet
     right-hand side, on random jets and every present / curved pattern kind. The length and
