@@ -49,8 +49,9 @@ from ctrqp.mechanics.conjugate import (
 )
 from ctrqp.mechanics.shape import Shape
 
-__all__ = ["Stability", "elastic_stability", "ends_of", "frames", "jacobi_count",
-           "scales", "stability_gradient", "stability_of", "tube_ends", "wavenumber"]
+__all__ = ["Stability", "elastic_stability", "ends_of", "frames", "generalized_eigenvalues",
+           "jacobi_count", "scales", "stability_gradient", "stability_of", "tube_ends",
+           "wavenumber"]
 
 
 @dataclass(frozen=True)
