@@ -142,6 +142,44 @@ def test_trajectory_kinds():
     np.testing.assert_allclose(scn.trajectory.points[2], scn.tip0 + np.array([0, 0, 0.01]))
 
 
+def test_circle_trajectory():
+    """``type = "circle"``: the start point turned about the axis, ``points`` per turn, back
+    to the start at the end of every turn; counter-clockwise about the axis."""
+    data = with_(minimal(), "trajectory", {"type": "circle", "origin": "tip",
+                                           "center": [0.004, 0, 0.001], "axis": [0, 0, 2],
+                                           "points": 8, "turns": 2})
+    scn = parse_scenario(data)
+    pts = scn.trajectory.points - scn.tip0
+    assert len(pts) == 16 and scn.trajectory.corners == ()
+    np.testing.assert_allclose(np.linalg.norm(pts[:, :2] - [0.004, 0], axis=1), 0.004)
+    np.testing.assert_allclose(pts[:, 2], 0.0, atol=1e-15)
+    np.testing.assert_allclose(pts[[7, 15]], 0.0, atol=1e-15)  # each turn ends at the start
+    np.testing.assert_allclose(pts[1], [0.004, -0.004, 0])  # a quarter turn, right-hand rule
+    np.testing.assert_allclose(pts[:8], pts[8:], atol=1e-15)
+
+
+def test_compared_index_defaults_to_the_optimised_one():
+    """Without ``[metrics] index`` a file compares the index its objective climbs."""
+    cases = [({"type": "manipulability", "kind": "vmi"}, "vmi", "max"),
+             ({"type": "manipulability", "kind": "vmi", "weighted": True}, "vmi_weighted",
+              "max"),
+             ({"type": "manipulability", "kind": "compliance", "gain": -1.0}, "oriented_cmi",
+              "min"),
+             ({"type": "manipulability", "kind": "cmi"}, "vmi_weighted", "max"),
+             ({"type": "elastic_stability"}, "stability", "max")]
+    for task, index, sense in cases:
+        data = minimal()
+        data["load"] = {"force": [0, 0, -0.05]}
+        data["tasks"].append({**task, "controllers": ["tsgp"]})
+        scn = parse_scenario(data)
+        assert (scn.index, scn.index_sense) == (index, sense), task
+    data = minimal()
+    data["tasks"].append({"type": "manipulability", "kind": "vmi"})
+    data["metrics"] = {"index": "vmi_weighted"}  # a given index wins
+    assert parse_scenario(data).index == "vmi_weighted"
+    assert parse_scenario(minimal()).index == "vmi_weighted"  # no objective at all
+
+
 def test_own_tubes_and_q_start():
     tube = {"inner_diameter": 0.6e-3, "outer_diameter": 0.8e-3, "straight_length": 0.2,
             "curved_length": 0.05, "curvature": 15.0, "youngs_modulus": 60e9,
@@ -229,7 +267,13 @@ def test_task_types_cover_the_task_classes():
     ("start.alpha", [0, 0, 0], ["alpha_deg", "not both"]),
     ("start.beta", [0, 0, 0], ["start.beta", "unknown key"]),
     ("robot", {"preset": "dual"}, ["robot.preset", "dual"]),
-    ("trajectory.type", "circle", ["trajectory.type", "circle"]),
+    ("trajectory.type", "spiral", ["trajectory.type", "spiral"]),
+    ("trajectory", {"type": "circle", "center": [0, 0, 0.01], "axis": [0, 0, 1],
+                    "points": 10}, ["trajectory.start", "axis"]),
+    ("trajectory", {"type": "circle", "center": [0.01, 0, 0], "axis": [0, 0, 0],
+                    "points": 10}, ["trajectory.axis"]),
+    ("trajectory", {"type": "circle", "center": [0.01, 0, 0], "axis": [0, 0, 1],
+                    "points": 2}, ["trajectory.points", ">= 3"]),
     ("trajectory.points", 0, ["trajectory.points", ">= 1"]),
     ("trajectory.points", 2.5, ["trajectory.points", "integer"]),
     ("trajectory.origin", "base", ["trajectory.origin", "tip"]),

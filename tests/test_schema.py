@@ -131,7 +131,9 @@ def test_a_rejected_key_is_not_in_the_schema(schema):
 def test_types_defaults_and_conditions(schema):
     traj = schema["trajectory"]
     assert traj.key("type").required and traj.key("type").choices == (
-        "square", "polyline", "line", "points")
+        "square", "polyline", "line", "circle", "points")
+    assert traj.key("axis").condition == 'type = "circle"' and traj.key("axis").required
+    assert traj.key("turns").default == 1
     assert traj.key("side").condition == 'type = "square"'
     assert traj.key("side").type_words == "a number > 0 (m)"
     assert traj.key("origin").default == "world" and not traj.key("origin").required

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import ctrqp
-from ctrqp.errors import NoSolutionFound, SimulationError, TargetReachWarning
+from ctrqp.errors import NoSolutionFound, SceneError, SimulationError, TargetReachWarning
 from ctrqp.scenario import load_scenario
 from ctrqp.simulation import SimulationResult, Trajectory, simulate
 from ctrqp.solvers import QP, RR, TSGP
@@ -38,6 +38,14 @@ def test_trajectory_constructors():
     t = Trajectory.polyline([[0, 0, 0], [1, 0, 0], [1, 1, 0]], 2, closed=True)
     assert len(t) == 6 and t.corners == (1, 3, 5)
     np.testing.assert_allclose(t.points[[1, 3, 5]], [[1, 0, 0], [1, 1, 0], [0, 0, 0]])
+    t = Trajectory.circle([1, 0, 0.5], [0, 0, 0], [0, 0, 1], 4)  # the axis through 0
+    np.testing.assert_allclose(t.points, [[0, 1, 0.5], [-1, 0, 0.5], [0, -1, 0.5], [1, 0, 0.5]],
+                               atol=1e-15)
+    for bad in (dict(start=[0, 0, 1]), dict(axis=[0, 0, 0]), dict(points=2), dict(turns=0)):
+        args = {"start": [1, 0, 0], "center": [0, 0, 0], "axis": [0, 0, 1], "points": 4, **bad}
+        with pytest.raises(SceneError):
+            Trajectory.circle(args.pop("start"), args.pop("center"), args.pop("axis"),
+                              args.pop("points"), **args)
     with pytest.raises(ValueError):
         Trajectory(np.zeros((3, 2)))
     with pytest.raises(ValueError):

@@ -14,7 +14,7 @@ A file (see ``tasks/*.toml`` for the paper's three scenarios)::
     alpha_deg = [0, 120, -60]
     gamma = [0.08, 0.08, 0.06]
 
-    [trajectory]                       # square | polyline | line | points
+    [trajectory]                       # square | polyline | line | circle | points
     type = "square"
     origin = "tip"                     # coordinates relative to the start tip, or "world"
     side = 0.03
@@ -45,8 +45,9 @@ A file (see ``tasks/*.toml`` for the paper's three scenarios)::
     controllers = ["tsgp", "qp"]       # optional: only these controllers get the task
 
     [metrics]
-    index = "vmi_weighted"             # the optimised index: vmi | vmi_weighted |
-    sense = "max"                      #   oriented_vmi | oriented_cmi; max or min
+    index = "vmi_weighted"             # the compared index: auto (default) | vmi |
+    sense = "max"                      #   vmi_weighted | oriented_vmi | oriented_cmi |
+                                       #   stability; max or min
 
     [[controllers]]                    # compared in this order
     type = "rr"                        # rr | dls | tsgp | qp | qp:<backend>

@@ -121,6 +121,17 @@ class Scenario:
                 stack.append(task)
         return stack
 
+    def optimised_index(self) -> str | None:
+        """The recorded index (:mod:`ctrqp.indices`) of the first task that optimises one
+        (:attr:`ctrqp.tasks.Task.recorded_index`), the controllers and their stacks taken in
+        the file's order; ``None`` when no task does. A file without ``[metrics] index``
+        compares this index."""
+        for controller in self.controllers:
+            for task in self.build_stack(controller):
+                if task.recorded_index is not None:
+                    return task.recorded_index
+        return None
+
     # ------------------------------------------------------------------ running
     def run(self, controller: ControllerSpec | str | None = None, *, progress: bool = False,
             raise_on_failure: bool = True) -> SimulationResult:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ctrqp.errors import CtrqpError, ScenarioError
+from ctrqp.errors import CtrqpError, ScenarioError, SceneError
 from ctrqp.indices import INDICES
 from ctrqp.robot import PRESETS, Robot, Tube, preset
 from ctrqp.scenario.model import ControllerSpec, Scenario, TaskSpec
@@ -81,11 +81,6 @@ def read_scenario(top: Table, default_name: str = "scenario") -> Scenario:
                       for i, o in enumerate(list_of_tables(top, "obstacles", [])))
     _check_clear(source, robot.solve(q0, wrench), obstacles)
     metrics = top.sub("metrics", {})
-    index = metrics.string("index", "vmi_weighted", choices=tuple(INDICES))
-    sense = metrics.string("sense", INDICES[index].sense, choices=("max", "min"))
-    nu = metrics.optional_vector("compliance_direction", 3, nonzero=True)
-    metrics.done()
-
     controllers = _parse_controllers(top, source)
     tasks = _parse_tasks(top, source, controllers)
     top.done()
@@ -94,8 +89,14 @@ def read_scenario(top: Table, default_name: str = "scenario") -> Scenario:
                             "tip_position): the trajectory has nothing to track otherwise")
     scn = Scenario(name=name, description=description, source=source, robot=robot, q0=q0,
                    trajectory=trajectory, dt=dt, wrench=wrench, obstacles=obstacles,
-                   tasks=tasks, controllers=controllers, index=index, index_sense=sense,
-                   compliance_direction=nu, tip0=tip0)
+                   tasks=tasks, controllers=controllers, tip0=tip0)
+    index = metrics.string("index", "auto", choices=("auto", *INDICES))
+    if index == "auto":
+        index = scn.optimised_index() or "vmi_weighted"
+    scn.index = index
+    scn.index_sense = metrics.string("sense", INDICES[index].sense, choices=("max", "min"))
+    scn.compliance_direction = metrics.optional_vector("compliance_direction", 3, nonzero=True)
+    metrics.done()
     if index == "oriented_vmi" and not obstacles:
         raise ScenarioError(f"{source}: metrics.index: 'oriented_vmi' is measured at the point"
                             " closest to an obstacle, and the file has no obstacles")
@@ -207,7 +208,7 @@ def _origin(t: Table, tip0: np.ndarray, default: str = "world") -> np.ndarray:
 
 
 def _parse_trajectory(t: Table, tip0: np.ndarray) -> Trajectory:
-    kind = t.string("type", choices=("square", "polyline", "line", "points"))
+    kind = t.string("type", choices=("square", "polyline", "line", "circle", "points"))
     o = _origin(t, tip0)
     hold = t.integer("hold", 0)
     if kind == "square":
@@ -236,6 +237,16 @@ def _parse_trajectory(t: Table, tip0: np.ndarray) -> Trajectory:
         if not np.linalg.norm(end - start) > 0:
             raise t.error("end", "must differ from start")
         traj = Trajectory.line(start, end, n)
+    elif kind == "circle":
+        center = t.vector("center", 3, unit="m") + o
+        axis = t.vector("axis", 3, nonzero=True)
+        start = t.vector("start", 3, np.zeros(3), unit="m") + o
+        n = t.integer("points", low=3)
+        turns = t.integer("turns", 1, low=1)
+        try:
+            traj = Trajectory.circle(start, center, axis, n, turns=turns)
+        except SceneError as exc:  # start on the axis
+            raise t.error("start", str(exc)) from None
     else:
         traj = Trajectory(t.matrix("points", 3) + o, (), "points")
     t.done()

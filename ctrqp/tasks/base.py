@@ -257,6 +257,13 @@ class Task:
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r})"
 
+    @property
+    def recorded_index(self) -> str | None:
+        """The name of the index of :mod:`ctrqp.indices` that measures what this task
+        optimises, ``None`` when it optimises nothing recorded (the default): a task file
+        without ``[metrics] index`` compares that of its first such task."""
+        return None
+
     def set_target(self, target) -> None:
         """Move the task's target to the trajectory point ``target`` (m); only tasks with
         :attr:`tracks_trajectory` have one."""

@@ -161,6 +161,19 @@ class Manipulability(Task):
             raise TaskDefinitionError(f"weights needs one c_j >= 0 per point, got {weights!r}")
         self.body_points, self.body_directions, self.body_weights = pts, dirs, c
 
+    @property
+    def recorded_index(self) -> str | None:
+        """``vmi`` / ``vmi_weighted`` for the tip VMI of ``Jp``, ``oriented_vmi`` for the body
+        VMI at an obstacle's closest point, ``oriented_cmi`` for the compliance along the tip
+        force; ``None`` for the kinds no recorded index measures as this task does."""
+        if self.kind == "vmi" and self.jacobian == "position":
+            return "vmi_weighted" if self.weighted else "vmi"
+        if self.kind == "body_vmi" and self.obstacle is not None:
+            return "oriented_vmi"
+        if self.kind == "compliance" and self.direction is None:
+            return "oriented_cmi"
+        return None
+
     # ------------------------------------------------------------------ protocol
     def points(self, shape) -> list[float]:
         if self.kind != "body_vmi":

@@ -67,6 +67,11 @@ class ElasticStability(Task):
             raise TaskDefinitionError("ElasticStability with objective=False and barrier=False "
                                       "does nothing")
 
+    @property
+    def recorded_index(self) -> str | None:
+        """``stability`` when the task maximises the measure (``objective=True``)."""
+        return "stability" if self.use_objective else None
+
     def measure(self, kin) -> tuple[float, np.ndarray]:
         """``(S, grad S)`` at the kinematics' shape: from ``kin`` when it carries them
         (:func:`~ctrqp.derivatives.with_stability`), else computed (and cached on the shape's

@@ -56,13 +56,19 @@ DESCRIPTIONS = {
     "trajectory.side": "Edge length of the square.",
     "trajectory.first": "Direction of the first edge.",
     "trajectory.second": "Direction of the second edge (perpendicular to ``first``).",
-    "trajectory.start": "First point (square: the first corner).",
+    "trajectory.start": "First point (square: the first corner; circle: the point that turns "
+                        "about the axis, not itself a target).",
     "trajectory.points_per_side": "Points per edge.",
     "trajectory.vertices": "The vertices, in order.",
     "trajectory.points_per_segment": "Points per segment.",
     "trajectory.closed": "Return to the first vertex.",
     "trajectory.end": "Last point.",
-    "trajectory.points": "``line``: the number of points; ``points``: the points themselves.",
+    "trajectory.points": "``line``: the number of points; ``circle``: the number of points per "
+                         "turn; ``points``: the points themselves.",
+    "trajectory.center": "A point of the circle's axis.",
+    "trajectory.axis": "Direction of the circle's axis (the path turns counter-clockwise about "
+                       "it, the right-hand rule).",
+    "trajectory.turns": "How many times the path goes round.",
     "obstacles.type": "The solid (sampled on its surface into a point cloud).",
     "obstacles.origin": "As ``trajectory.origin``, for the centre / end points.",
     "obstacles.spacing": "Distance between surface samples (``points``: 0 keeps the points "
@@ -73,7 +79,10 @@ DESCRIPTIONS = {
     "obstacles.start": "One end of the capsule's axis.",
     "obstacles.end": "The other end of the capsule's axis.",
     "obstacles.points": "The points.",
-    "metrics.index": "The index of :mod:`ctrqp.indices` reported per step and compared.",
+    "metrics.index": "The index of :mod:`ctrqp.indices` reported per step and compared; "
+                     "``auto``: the one the first optimising task climbs "
+                     "(:attr:`ctrqp.tasks.Task.recorded_index`, e.g. ``vmi`` for an unweighted "
+                     "tip VMI), else ``vmi_weighted``.",
     "metrics.sense": "Whether larger is better (``max``) or smaller; default: the index's own "
                      "sense.",
     "metrics.compliance_direction": "Direction of ``oriented_cmi`` (default: the load's).",
