@@ -140,14 +140,17 @@ def test_trajectory_kinds():
     scn = parse_scenario(data)
     assert len(scn.trajectory) == 12 and scn.trajectory.corners == (2, 5, 8, 11)
     np.testing.assert_allclose(scn.trajectory.points[2], scn.tip0 + np.array([0, 0, 0.01]))
+    twice = parse_scenario(with_(data, "trajectory.repeat", 2)).trajectory
+    assert len(twice) == 24 and twice.corners == (2, 5, 8, 11, 14, 17, 20, 23)
+    np.testing.assert_array_equal(twice.points[12:], scn.trajectory.points)
 
 
 def test_circle_trajectory():
     """``type = "circle"``: the start point turned about the axis, ``points`` per turn, back
-    to the start at the end of every turn; counter-clockwise about the axis."""
+    to the start at the end of every turn (``repeat``); counter-clockwise about the axis."""
     data = with_(minimal(), "trajectory", {"type": "circle", "origin": "tip",
                                            "center": [0.004, 0, 0.001], "axis": [0, 0, 2],
-                                           "points": 8, "turns": 2})
+                                           "points": 8, "repeat": 2})
     scn = parse_scenario(data)
     pts = scn.trajectory.points - scn.tip0
     assert len(pts) == 16 and scn.trajectory.corners == ()

@@ -133,7 +133,7 @@ def test_types_defaults_and_conditions(schema):
     assert traj.key("type").required and traj.key("type").choices == (
         "square", "polyline", "line", "circle", "points")
     assert traj.key("axis").condition == 'type = "circle"' and traj.key("axis").required
-    assert traj.key("turns").default == 1
+    assert traj.key("repeat").default == 1 and traj.key("repeat").condition == ""
     assert traj.key("side").condition == 'type = "square"'
     assert traj.key("side").type_words == "a number > 0 (m)"
     assert traj.key("origin").default == "world" and not traj.key("origin").required

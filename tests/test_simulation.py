@@ -41,11 +41,10 @@ def test_trajectory_constructors():
     t = Trajectory.circle([1, 0, 0.5], [0, 0, 0], [0, 0, 1], 4)  # the axis through 0
     np.testing.assert_allclose(t.points, [[0, 1, 0.5], [-1, 0, 0.5], [0, -1, 0.5], [1, 0, 0.5]],
                                atol=1e-15)
-    for bad in (dict(start=[0, 0, 1]), dict(axis=[0, 0, 0]), dict(points=2), dict(turns=0)):
+    for bad in (dict(start=[0, 0, 1]), dict(axis=[0, 0, 0]), dict(points=2)):
         args = {"start": [1, 0, 0], "center": [0, 0, 0], "axis": [0, 0, 1], "points": 4, **bad}
         with pytest.raises(SceneError):
-            Trajectory.circle(args.pop("start"), args.pop("center"), args.pop("axis"),
-                              args.pop("points"), **args)
+            Trajectory.circle(**args)
     with pytest.raises(ValueError):
         Trajectory(np.zeros((3, 2)))
     with pytest.raises(ValueError):
@@ -315,3 +314,16 @@ def test_examples_run(script, capsys):
                 assert np.all(rec["errors"] <= 1e-4), name
             assert np.all(rec["gamma"] >= 0.01), name
         assert "qp:" in out and "reached 20/20" in out
+
+
+def test_circle_example_file():
+    """``examples/circle.toml`` (four tubes, a circle twice round, no ``[metrics]``): every
+    controller completes and tracks, the compared index is the unweighted tip VMI the
+    objective climbs, and TSGP's mean is above RR's."""
+    scn = load_scenario(TASKS.parent / "examples" / "circle.toml")
+    assert scn.robot.n == 4 and len(scn.trajectory) == 60 and scn.index == "vmi"
+    runs = scn.compare()
+    for name, res in runs.items():
+        assert res.completed and res.steps == 60, name
+        assert res.arrays["position_error"].max() < 1e-4, name
+    assert np.mean(runs["tsgp"].index) > np.mean(runs["rr"].index)

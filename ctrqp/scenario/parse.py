@@ -210,7 +210,6 @@ def _origin(t: Table, tip0: np.ndarray, default: str = "world") -> np.ndarray:
 def _parse_trajectory(t: Table, tip0: np.ndarray) -> Trajectory:
     kind = t.string("type", choices=("square", "polyline", "line", "circle", "points"))
     o = _origin(t, tip0)
-    hold = t.integer("hold", 0)
     if kind == "square":
         side = t.number("side", low=0.0, low_open=True, unit="m")
         first = t.vector("first", 3, nonzero=True)
@@ -242,14 +241,16 @@ def _parse_trajectory(t: Table, tip0: np.ndarray) -> Trajectory:
         axis = t.vector("axis", 3, nonzero=True)
         start = t.vector("start", 3, np.zeros(3), unit="m") + o
         n = t.integer("points", low=3)
-        turns = t.integer("turns", 1, low=1)
         try:
-            traj = Trajectory.circle(start, center, axis, n, turns=turns)
+            traj = Trajectory.circle(start, center, axis, n)
         except SceneError as exc:  # start on the axis
             raise t.error("start", str(exc)) from None
     else:
         traj = Trajectory(t.matrix("points", 3) + o, (), "points")
+    repeat = t.integer("repeat", 1, low=1)
+    hold = t.integer("hold", 0)
     t.done()
+    traj = traj.repeated(repeat)
     if hold:
         traj = Trajectory(np.vstack([traj.points, np.repeat(traj.points[-1:], hold, axis=0)]),
                           traj.corners, traj.name)

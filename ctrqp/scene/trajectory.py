@@ -60,12 +60,12 @@ class Trajectory:
         return cls(np.array(pts), tuple(corners), "polyline")
 
     @classmethod
-    def circle(cls, start, center, axis, points: int, *, turns: int = 1) -> Trajectory:
+    def circle(cls, start, center, axis, points: int) -> Trajectory:
         """The circle that ``start`` describes turning about the axis through ``center`` along
         ``axis`` (counter-clockwise seen from the tip of ``axis``, the right-hand rule):
-        ``points`` targets per turn, equally spaced in angle, ``turns`` times round. ``start``
-        itself is not a target; the last target of every turn is ``start`` again. The radius is
-        the distance from ``start`` to the axis (> 0)."""
+        ``points`` targets equally spaced in angle, the last one ``start`` again (``start``
+        itself is not a target; :meth:`repeated` goes round several times). The radius is the
+        distance from ``start`` to the axis (> 0)."""
         p0, c = np.asarray(start, float).reshape(3), np.asarray(center, float).reshape(3)
         a = np.asarray(axis, float).reshape(3)
         norm = float(np.linalg.norm(a))
@@ -76,11 +76,9 @@ class Trajectory:
         radius = float(np.linalg.norm(r))
         if not radius > 1e-9 * max(1.0, float(np.linalg.norm(p0 - c))):
             raise SceneError(f"start {p0.tolist()} lies on the circle's axis: radius 0")
-        for what, value in (("points", points), ("turns", turns)):
-            if not isinstance(value, int | np.integer) or value < (3 if what == "points" else 1):
-                raise SceneError(f"the circle needs {what} >= {3 if what == 'points' else 1}, "
-                                 f"got {value!r}")
-        angle = 2.0 * np.pi * np.arange(1, points * turns + 1) / points
+        if not isinstance(points, int | np.integer) or points < 3:
+            raise SceneError(f"the circle needs points >= 3, got {points!r}")
+        angle = 2.0 * np.pi * np.arange(1, points + 1) / points
         e2 = np.cross(e3, r)  # r turned by 90 degrees about the axis, |e2| = radius
         pts = (p0 - r) + np.cos(angle)[:, None] * r + np.sin(angle)[:, None] * e2
         return cls(pts, (), "circle")

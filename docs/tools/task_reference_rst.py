@@ -68,7 +68,8 @@ DESCRIPTIONS = {
     "trajectory.center": "A point of the circle's axis.",
     "trajectory.axis": "Direction of the circle's axis (the path turns counter-clockwise about "
                        "it, the right-hand rule).",
-    "trajectory.turns": "How many times the path goes round.",
+    "trajectory.repeat": "Run the path this many times in a row (a closed path goes round "
+                         "again).",
     "obstacles.type": "The solid (sampled on its surface into a point cloud).",
     "obstacles.origin": "As ``trajectory.origin``, for the centre / end points.",
     "obstacles.spacing": "Distance between surface samples (``points``: 0 keeps the points "
