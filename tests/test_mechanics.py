@@ -569,3 +569,26 @@ def test_cold_solve_finds_an_existing_equilibrium_under_load(case):
     cold = robot.solve(q, wrench)
     check_shape_consistency(robot, q, wrench, cold)
 
+
+
+@pytest.mark.parametrize("dims", [4, 5, 6])
+def test_multistart_halton_is_scipys_without_importing_scipy_stats(dims):
+    """Stage 7's quasi-random starts (:func:`ctrqp.mechanics.folds.halton`) are SciPy's
+    unscrambled Halton points bit for bit (2, 3 and 4 tubes: n + 2 unknowns), and computing
+    them in a fresh process does not import ``scipy.stats``."""
+    import subprocess
+    import sys
+
+    from scipy.stats import qmc
+
+    from ctrqp.mechanics.folds import halton
+
+    ours = halton(257, dims)
+    np.testing.assert_array_equal(ours, qmc.Halton(d=dims, scramble=False).random(257))
+    assert not ours.flags.writeable
+    code = ("import sys, ctrqp; from ctrqp.mechanics.folds import multistart_starts; "
+            "s = multistart_starts(ctrqp.paper_robot(), 256); "
+            "print(s.shape, 'scipy.stats' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out[-1] == "False" and "".join(out[:-1]) == "(256,5)"

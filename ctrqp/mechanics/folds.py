@@ -4,6 +4,7 @@ They run only where stages 0-4 fail."""
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 
 import numpy as np
@@ -19,7 +20,7 @@ from ctrqp.mechanics.stages import (
 )
 
 __all__ = ["MAX_SNAPS", "MULTISTART", "MULTISTART_BOX", "MULTISTART_CLOSE", "SNAP_LOAD",
-           "SNAP_TORSION", "beyond_fold", "continued", "multistart", "multistart_starts",
+           "SNAP_TORSION", "beyond_fold", "continued", "halton", "multistart", "multistart_starts",
            "snap", "snap_through"]
 
 SNAP_LOAD = 0.02
@@ -99,15 +100,38 @@ MULTISTART_BOX = (12.0, 3.0, 0.07)
 tubes 2..n (1/m) and ``m_xy^b(0)`` (N m), the range of the equilibria that stages 0-5 miss."""
 
 
-def multistart_starts(robot, count: int) -> np.ndarray:
-    """The first ``count`` points after the centre of the Halton sequence, mapped into the box
-    :data:`MULTISTART_BOX` (``count x (n + 2)``)."""
-    from scipy.stats import qmc
+@functools.lru_cache(maxsize=8)
+def halton(count: int, dims: int) -> np.ndarray:
+    """The first ``count`` points of the Halton sequence in ``[0, 1)^dims`` (unscrambled, the
+    first point 0; read-only): in dimension ``j`` the radical inverse of the point's index in
+    the ``j``-th prime base. The same numbers as ``scipy.stats.qmc.Halton(d=dims,
+    scramble=False).random(count)``, without importing ``scipy.stats`` (about 0.6 s, paid by
+    every process whose first solve reached stage 7 or 8)."""
+    bases: list[int] = []
+    candidate = 2
+    while len(bases) < dims:
+        if all(candidate % b for b in bases):
+            bases.append(candidate)
+        candidate += 1
+    points = np.empty((count, dims))
+    for j, base in enumerate(bases):
+        for i in range(count):
+            scale, value, k = 1.0, 0.0, i
+            while k > 0:
+                scale /= base
+                value += scale * (k % base)
+                k //= base
+            points[i, j] = value
+    points.setflags(write=False)
+    return points
 
+
+def multistart_starts(robot, count: int) -> np.ndarray:
+    """The first ``count`` points after the centre of the Halton sequence (:func:`halton`),
+    mapped into the box :data:`MULTISTART_BOX` (``count x (n + 2)``)."""
     u1, ui, m = MULTISTART_BOX
     box = np.r_[u1, np.full(robot.n - 1, ui), m, m]
-    points = qmc.Halton(d=robot.n + 2, scramble=False).random(count + 1)[1:]
-    return (2.0 * points - 1.0) * box
+    return (2.0 * halton(count + 1, robot.n + 2)[1:] - 1.0) * box
 
 
 MULTISTART_CLOSE = 1e-2
