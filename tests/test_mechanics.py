@@ -592,3 +592,21 @@ def test_multistart_halton_is_scipys_without_importing_scipy_stats(dims):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
     assert out[-1] == "False" and "".join(out[:-1]) == "(256,5)"
+
+
+def test_load_continuation_stays_on_the_loaded_branch():
+    """A cold solve under load follows the branch of the unloaded equilibrium: here a full
+    increment of the 0.25 N load lands on an unstable equilibrium of another branch, which
+    the continuation refuses (``stages.STABLE_INCREMENT``), so the solve ends by continuation
+    (not by the stage-8 search it needed before) at the equilibrium that a quasi-static
+    loading reaches (100 warm solves from the unloaded shape)."""
+    robot = paper_robot()
+    q = np.array([2.8189476143269747, -0.2595066280405716, -1.1822978560010347,
+                  -0.12675273673362036, -0.4817541292647971, -0.11981765421925131])
+    w = np.array([0.0, 0.0, -0.25, 0.0, 0.0, 0.0])
+    cold = robot.solve(q, w)
+    assert cold.method == "continuation" and cold.stable
+    shape = robot.solve(q)
+    for lam in np.linspace(0.0, 1.0, 101)[1:]:
+        shape = robot.solve(q, lam * w, guess=shape)
+    np.testing.assert_allclose(cold.y_u0, shape.y_u0, atol=1e-8)

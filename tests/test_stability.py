@@ -264,12 +264,13 @@ def test_grid_node_samples_give_the_side_step_counts(robot):
 
 
 def test_newton_fields_give_the_test_without_an_integration(robot, smooth_configs):
-    """A shape that Newton finished keeps the Jacobi fields of its last integration, and the
-    test from them equals the test computed afresh (bit for bit)."""
+    """A shape that Newton finished keeps the Jacobi fields of its last integration (or the
+    test the load continuation already made from them), and the test from them equals the
+    test computed afresh (bit for bit)."""
     for alpha, gamma in smooth_configs:
         shape = solve_shape(robot, robot.q_from(alpha, gamma), LOADS[1], check_stability=False,
                             prefer_stable=False)
-        assert shape.method in ("newton", "continuation") and shape._fields
+        assert shape.method in ("newton", "continuation") and not shape.untested
         fresh = stability.elastic_stability(shape)
         assert shape.jacobi_test == fresh and not shape._fields
 

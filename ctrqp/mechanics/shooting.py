@@ -14,8 +14,11 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
    or that reduced Newton fails -- deterministic), which Newton usually accepts without an
    iteration;
 2. load continuation (first for a cold loaded solve): solve unloaded from the same start,
-   then apply the wrench in adaptive increments, each predicted from global equilibrium
-   (``m(0) = L + p_tip x F``) and corrected by Newton;
+   then apply the wrench in adaptive increments (grown while Newton corrects them quickly),
+   the first predicted from global equilibrium (``m(0) = L + p_tip x F``), the next ones by
+   the secant through the last two equilibria, each corrected by Newton; while the branch is
+   stable, an increment that lands on an unstable equilibrium (a jump to another branch) is
+   refused and halved (:func:`~ctrqp.mechanics.stages.ramp`);
 3. Newton from a deterministic sweep of base torsions around the (load-)predicted start:
    near elastic instabilities Newton from zero can stall, and under load the branch
    followed from the unloaded shape can end at a fold (snap-through) before the full load
@@ -128,7 +131,7 @@ def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
         res = multistart(robot, q, w, search)
     if not converged(res):
         raise _failure(q, w, search)
-    shape = build(robot, q, w, res, method)
+    shape = build(robot, q, w, res, method, search.test_of(res))
     if guess is None and fallbacks and prefer_stable and not shape.stable:
         return _prefer_stable(robot, q, w, shape, search)
     return shape

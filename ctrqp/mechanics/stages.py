@@ -1,10 +1,10 @@
 """The stages 0-4 of the shooting solve (see :mod:`ctrqp.mechanics.shooting`): Newton with
 the exact boundary Jacobian, chord iterations from a neighbouring shape, load continuation
-with equilibrium predictors, the deterministic torsion sweep and SciPy's ``root``; and the
-bookkeeping of one solve (:class:`Search`). Results are packed as the numba core returns
-them: ``(y_u0, residual, iterations, B_u, path, rhs evaluations, converged, nodes)``, ``nodes``
-the Jacobi fields at the grid nodes of the last integration where it had first-order jets
-(Newton; ``None`` after chord iterations)."""
+with equilibrium and secant predictors, the deterministic torsion sweep and SciPy's
+``root``; and the bookkeeping of one solve (:class:`Search`). Results are packed as the
+numba core returns them: ``(y_u0, residual, iterations, B_u, path, rhs evaluations,
+converged, nodes)``, ``nodes`` the Jacobi fields at the grid nodes of the last integration
+where it had first-order jets (Newton; ``None`` after chord iterations)."""
 
 from __future__ import annotations
 
@@ -18,11 +18,10 @@ from ctrqp.errors import ConfigurationError
 from ctrqp.mechanics import core, torsion
 from ctrqp.mechanics.shape import Shape
 
-__all__ = ["CHORD_ITER", "MAX_ITER", "RESTART_TORSION", "STEP_ITER", "TOLERANCE", "Search",
-           "build", "check_wrench", "chord", "cold_start", "continuation", "converged",
-           "equilibrium_guess",
-           "initial_guess", "newton", "ramp", "restart_starts", "restarts", "scipy_root",
-           "unknown_scale"]
+__all__ = ["CHORD_ITER", "JUMP_ITERATIONS", "MAX_ITER", "RESTART_TORSION", "STABLE_INCREMENT",
+           "STEP_ITER", "TOLERANCE", "Search", "build", "check_wrench", "chord", "cold_start",
+           "continuation", "converged", "equilibrium_guess", "initial_guess", "newton", "ramp",
+           "restart_starts", "restarts", "scipy_root", "unknown_scale"]
 
 TOLERANCE = 1e-10
 """Convergence threshold on the max-norm of the scaled boundary residual (1/m)."""
@@ -86,12 +85,27 @@ def converged(res) -> bool:
 class Search:
     """Bookkeeping of one solve for :class:`ConvergenceError`: the starts tried (fresh
     initial guesses at any load; continuation increments excluded), the best finite residual
-    under the full load and the largest load fraction at which an equilibrium was found."""
+    under the full load and the largest load fraction at which an equilibrium was found; and
+    the Jacobi tests made on the way (:meth:`stable`), for the shape built at the end."""
 
     def __init__(self) -> None:
         self.starts = 0
         self.best = math.inf
         self.load = math.nan
+        self.tests: list[tuple] = []
+
+    def stable(self, robot, q, w, res) -> bool:
+        """Whether the converged result ``res`` at load ``w`` is a stable equilibrium (its
+        Jacobi test is kept: :meth:`test_of`)."""
+        test = build(robot, q, w, res, "continuation").jacobi_test
+        self.tests.append((res, test))
+        return test.stable
+
+    def test_of(self, res):
+        """The Jacobi test :meth:`stable` made on ``res`` (the same ``y_u(0)`` array: a result
+        repacked with its evaluations counted, as :func:`continuation` returns it), else
+        ``None``."""
+        return next((test for r, test in self.tests if r[0] is res[0]), None)
 
     def record(self, res):
         """Note a full-load result (``None`` allowed); returns it."""
@@ -146,24 +160,62 @@ def chord(robot, q, w, yu, B):
     return yu, residual, iterations, B, path, evals, ok, None
 
 
+STABLE_INCREMENT = 1.0 / 64
+"""Smallest load increment of :func:`ramp` that may be refused for landing on an unstable
+equilibrium while the branch followed is stable: below it the branch itself has lost
+stability there, and the continuation goes on along it."""
+
+JUMP_ITERATIONS = 4
+"""Newton iterations from which :func:`ramp` tests the equilibrium an increment landed on: a
+correction in fewer started inside Newton's quadratic convergence region of that equilibrium,
+the one nearest the prediction, so on the branch followed (on the honest benchmark set and on
+random configurations under 0.25 N, testing every increment refused no more jumps)."""
+
+
+def _increment(dlam: float, iterations: int) -> float:
+    """The next load increment after one that Newton corrected in ``iterations``: doubled
+    after a quick correction (<= 4), kept after a slower one (<= 7), else halved."""
+    if iterations <= 4:
+        return min(2.0 * dlam, 1.0)
+    return dlam if iterations <= 7 else 0.5 * dlam
+
+
 def ramp(robot, q, w, res, lam, search):
     """Continue the Newton result ``res`` at load ``lam w`` toward ``w`` in adaptive
-    increments, each predicted from global equilibrium and corrected by Newton. Returns
-    ``(lam reached, its result, the result before it or None, RHS evaluations)``; ``lam < 1``
-    when an increment of 1/1024 no longer converges (a fold of the branch)."""
-    dlam, prev, evals = 1.0, None, 0
+    increments (:func:`_increment`), each corrected by Newton from a predictor: the secant
+    through the last two equilibria, the first one from global equilibrium
+    (:func:`equilibrium_guess`). While the branch is stable, an increment of at least
+    :data:`STABLE_INCREMENT` that lands on an unstable equilibrium (tested where Newton took
+    :data:`JUMP_ITERATIONS` or more) is refused and halved: a long increment can jump to
+    another branch, whose equilibrium the robot does not reach when the load grows slowly.
+    Returns ``(lam reached, its result, the result before it or None,
+    RHS evaluations)``; ``lam < 1`` when an increment of 1/1024 no longer converges (a fold of
+    the branch)."""
+    dlam, prev, evals, before = 1.0, None, 0, None  # before: (lam, y_u0) of prev
+    stable = None  # whether the branch is stable at lam: asked when an increment lands unstable
     while lam < 1.0:
         target = min(1.0, lam + dlam)
-        trial = newton(robot, q, target * w,
-                        equilibrium_guess(robot, q, target * w, res[0], res[4][-1, 10:13]),
-                        STEP_ITER, 6)
+        start = (equilibrium_guess(robot, q, target * w, res[0], res[4][-1, 10:13])
+                 if before is None else
+                 res[0] + (res[0] - before[1]) * ((target - lam) / (lam - before[0])))
+        trial = newton(robot, q, target * w, start, STEP_ITER, 6)
         if target == 1.0:
             search.record(trial)
+        if converged(trial) and stable is not False and trial[2] >= JUMP_ITERATIONS:
+            if search.stable(robot, q, target * w, trial):
+                stable = True
+            elif stable is None and not search.stable(robot, q, lam * w, res):
+                stable = False  # the branch was unstable already: no test from here on
+            elif dlam >= STABLE_INCREMENT:
+                trial, stable = None, True  # jumped off a stable branch: a shorter increment
+            else:
+                stable = False  # the branch itself loses stability here
         if converged(trial):
             evals += trial[5]
+            before = (lam, res[0])
             prev, lam, res = res, target, trial
             search.reached(lam)
-            dlam = min(2.0 * dlam, 1.0)
+            dlam = _increment(dlam, int(trial[2]))
         else:
             dlam *= 0.5
             if dlam < 1.0 / 1024:
@@ -249,13 +301,15 @@ def scipy_root(robot, q, w, yu, search):
     return res if converged(res) else None
 
 
-def build(robot, q, w, res, method: str) -> Shape:
+def build(robot, q, w, res, method: str, test=None) -> Shape:
     """The :class:`Shape` of a converged packed result (its Jacobi fields kept for the test,
-    :meth:`Shape.with_fields`)."""
+    :meth:`Shape.with_fields`, or the ``test`` already made on it)."""
     yu, residual, iterations, Bu, path, evals, _, nodes = res
     shape = Shape.from_path(robot, q, w, path, y_u0=yu, residual=float(residual),
                             iterations=int(iterations), rhs_evaluations=int(evals),
                             chord_matrix=Bu, method=method)
+    if test is not None:
+        return shape.with_test(test)
     return shape if nodes is None else shape.with_fields(np.ascontiguousarray(path[:, 0]), nodes,
                                                          1, Bu)
 
