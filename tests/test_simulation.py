@@ -41,7 +41,8 @@ def test_trajectory_constructors():
     t = Trajectory.circle([1, 0, 0.5], [0, 0, 0], [0, 0, 1], 4)  # the axis through 0
     np.testing.assert_allclose(t.points, [[0, 1, 0.5], [-1, 0, 0.5], [0, -1, 0.5], [1, 0, 0.5]],
                                atol=1e-15)
-    for bad in (dict(start=[0, 0, 1]), dict(axis=[0, 0, 0]), dict(points=2)):
+    for bad in (dict(start=[0, 0, 1]), dict(axis=[0, 0, 0]), dict(points=2),
+                dict(start=[1, 0]), dict(center=[np.nan, 0, 0]), dict(axis="up")):
         args = {"start": [1, 0, 0], "center": [0, 0, 0], "axis": [0, 0, 1], "points": 4, **bad}
         with pytest.raises(SceneError):
             Trajectory.circle(**args)

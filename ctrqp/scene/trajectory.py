@@ -66,8 +66,13 @@ class Trajectory:
         ``points`` targets equally spaced in angle, the last one ``start`` again (``start``
         itself is not a target; :meth:`repeated` goes round several times). The radius is the
         distance from ``start`` to the axis (> 0)."""
-        p0, c = np.asarray(start, float).reshape(3), np.asarray(center, float).reshape(3)
-        a = np.asarray(axis, float).reshape(3)
+        try:
+            p0, c, a = (np.asarray(v, dtype=np.float64).reshape(3) for v in (start, center, axis))
+        except (TypeError, ValueError):
+            raise SceneError(f"the circle's start, center and axis must be 3-vectors, got "
+                             f"{start!r}, {center!r}, {axis!r}") from None
+        if not (np.isfinite(p0).all() and np.isfinite(c).all()):
+            raise SceneError(f"the circle's start and center must be finite, got {p0}, {c}")
         norm = float(np.linalg.norm(a))
         if not (np.isfinite(norm) and norm > 0.0):
             raise SceneError(f"the circle's axis must be a finite non-zero vector, got {axis!r}")
