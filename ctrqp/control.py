@@ -61,7 +61,7 @@ from ctrqp.scene.solids import Obstacle
 from ctrqp.scene.trajectory import Trajectory
 from ctrqp.solvers import Solver, make_solver
 from ctrqp.solvers.result import SolverResult
-from ctrqp.tasks import Equality, Task, check_stack
+from ctrqp.tasks import Equality, Task, check_stack, optimised_index
 
 __all__ = ["GUARD_MARGIN", "MAX_SPLITS", "Step", "control_step", "guard", "retarget",
            "simulate"]
@@ -225,11 +225,16 @@ def _reason(exc: CtrqpError) -> str:
     return f"the controller could not answer: {type(exc).__name__}: {exc}"
 
 
-def _checked(trajectory, solver, dt, index, index_sense,
-             controller) -> tuple[Trajectory, Solver, float, str]:
-    """Validated ``(trajectory, solver, dt, controller name)`` of :func:`simulate`."""
+def _checked(trajectory, solver, dt, index, index_sense, controller,
+             stack) -> tuple[Trajectory, Solver, float, str, str, str]:
+    """Validated ``(trajectory, solver, dt, controller name, index, its sense)`` of
+    :func:`simulate` (``index="auto"`` and ``index_sense=None`` resolved for ``stack``)."""
+    if index == "auto":
+        index = optimised_index(stack) or "vmi_weighted"
     if index not in INDICES:
-        raise ValueError(f"index must be one of {tuple(INDICES)}, got {index!r}")
+        raise ValueError(f"index must be 'auto' or one of {tuple(INDICES)}, got {index!r}")
+    if index_sense is None:
+        index_sense = INDICES[index].sense
     if index_sense not in ("max", "min"):
         raise ValueError(f"index_sense must be 'max' or 'min', got {index_sense!r}")
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
@@ -241,30 +246,30 @@ def _checked(trajectory, solver, dt, index, index_sense,
         solver = make_solver(solver)
     if not isinstance(solver, Solver):
         raise ValueError(f"solver must be a ctrqp Solver or a name, got {solver!r}")
-    return trajectory, solver, float(dt), controller or solver.name
+    return trajectory, solver, float(dt), controller or solver.name, index, index_sense
 
 
 def simulate(robot: RobotDescription, q0, trajectory: Trajectory | np.ndarray,
              stack: Sequence[Task], solver: Solver | str, *, dt: float = 0.5, wrench=None,
              obstacles: Sequence[Obstacle] = (), controller: str | None = None,
-             scenario: str = "scenario", index: str = "vmi_weighted",
-             index_sense: str = "max", compliance_direction=None, progress: bool = False,
+             scenario: str = "scenario", index: str = "auto",
+             index_sense: str | None = None, compliance_direction=None, progress: bool = False,
              raise_on_failure: bool = True, keep_shapes: bool = True) -> SimulationResult:
     """Run the closed loop of the module notes and return what it recorded.
 
-    ``stack`` is a list of tasks; those that follow the trajectory are re-targeted each step.
-    ``solver`` is a solver object or a name for :func:`~ctrqp.solvers.make_solver`. ``wrench``
-    is the constant tip wrench ``[F, L]`` (world frame). ``index`` names the scenario's
-    optimised index (one of :data:`ctrqp.indices.INDICES`) and ``index_sense`` whether it is
-    maximised or minimised. ``compliance_direction`` is the ``nu`` of the recorded oriented
-    compliance (default: the load's force direction, or -e3). ``keep_shapes=False`` records no
-    backbones (long runs).
+    ``stack``: a list of tasks (those that follow the trajectory re-targeted each step);
+    ``solver``: a solver or a name (:func:`~ctrqp.solvers.make_solver`); ``wrench``: the tip
+    wrench ``[F, L]`` (world frame); ``index``: the optimised index of :mod:`ctrqp.indices`
+    (``"auto"``: :func:`ctrqp.tasks.optimised_index`, else ``vmi_weighted``), ``index_sense``
+    ``"max"`` / ``"min"`` (default: its own); ``compliance_direction``: the recorded oriented
+    compliance's ``nu`` (default: the force's, or -e3); ``keep_shapes=False``: no backbones.
 
     Raises :class:`SimulationError` (with ``.step`` and the partial ``.result``) if a step
     fails and ``raise_on_failure``; otherwise returns the partial result with ``error`` set.
     """
-    path, step_solver, dt, name = _checked(trajectory, solver, dt, index, index_sense, controller)
     stack = check_stack(stack)
+    path, step_solver, dt, name, index, index_sense = _checked(
+        trajectory, solver, dt, index, index_sense, controller, stack)
     w = np.zeros(6) if wrench is None else np.asarray(wrench, dtype=np.float64)
     q0 = robot.check_q(q0).copy()
     rec = Recorder(controller=name, scenario=scenario, dt=dt, q0=q0,

@@ -328,3 +328,21 @@ def test_circle_example_file():
         assert res.completed and res.steps == 60, name
         assert res.arrays["position_error"].max() < 1e-4, name
     assert np.mean(runs["tsgp"].index) > np.mean(runs["rr"].index)
+
+
+def test_simulate_compares_the_index_the_stack_climbs(robot, start):
+    """``simulate(..., index="auto")`` (the default) records as the run's index the one its
+    objective climbs, with that index's sense; a given index wins."""
+    q0, p0 = start
+    traj = Trajectory.line(p0, p0 + np.array([0.001, 0.0, 0.0]), 2)
+    cases = [([TipPosition(), JointLimits(robot)], {}, ("vmi_weighted", "max")),
+             ([TipPosition(), Manipulability("vmi", gain=1.0)], {}, ("vmi", "max")),
+             ([TipPosition(), Manipulability("compliance", gain=-1.0)], {},
+              ("oriented_cmi", "min")),
+             ([TipPosition(), Manipulability("vmi", gain=1.0)], {"index": "stability"},
+              ("stability", "max"))]
+    for stack, kwargs, expected in cases:
+        res = simulate(robot, q0, traj, stack, "tsgp", wrench=[0, 0, -0.05, 0, 0, 0], **kwargs)
+        assert (res.index_name, res.index_sense) == expected
+    with pytest.raises(ValueError, match="'auto' or one of"):
+        simulate(robot, q0, traj, [TipPosition()], "tsgp", index="nope")

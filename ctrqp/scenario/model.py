@@ -15,7 +15,7 @@ from ctrqp.results import SimulationResult
 from ctrqp.robot import Robot
 from ctrqp.scene import Obstacle, Trajectory, merged_cloud
 from ctrqp.solvers import Solver, make_solver, parse_spec
-from ctrqp.tasks import Task
+from ctrqp.tasks import Task, optimised_index
 
 __all__ = ["ControllerSpec", "Scenario", "TaskSpec"]
 
@@ -126,11 +126,8 @@ class Scenario:
         (:attr:`ctrqp.tasks.Task.recorded_index`), the controllers and their stacks taken in
         the file's order; ``None`` when no task does. A file without ``[metrics] index``
         compares this index."""
-        for controller in self.controllers:
-            for task in self.build_stack(controller):
-                if task.recorded_index is not None:
-                    return task.recorded_index
-        return None
+        found = (optimised_index(self.build_stack(c)) for c in self.controllers)
+        return next((index for index in found if index is not None), None)
 
     # ------------------------------------------------------------------ running
     def run(self, controller: ControllerSpec | str | None = None, *, progress: bool = False,

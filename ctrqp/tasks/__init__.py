@@ -58,12 +58,20 @@ __all__ = [
     "hessians_needed",
     "merge_points",
     "needs_hessians",
+    "optimised_index",
     "prepare",
     "stack_kinematics",
     "stack_points",
     "task_types",
     "velocity_bounds",
 ]
+
+
+def optimised_index(stack: Sequence[Task]) -> str | None:
+    """The recorded index (:mod:`ctrqp.indices`) that the stack climbs: the
+    :attr:`~ctrqp.tasks.Task.recorded_index` of its first task that has one, else ``None``."""
+    return next((task.recorded_index for task in check_stack(stack)
+                 if task.recorded_index is not None), None)
 
 
 def needs_hessians(stack: Sequence[Task]) -> bool:
