@@ -15,7 +15,7 @@ from ctrqp.results import SimulationResult
 from ctrqp.robot import Robot
 from ctrqp.scene import Obstacle, Trajectory, merged_cloud
 from ctrqp.solvers import Solver, make_solver, parse_spec
-from ctrqp.tasks import Task, optimised_index
+from ctrqp.tasks import Task
 
 __all__ = ["ControllerSpec", "Scenario", "TaskSpec"]
 
@@ -120,14 +120,6 @@ class Scenario:
             if spec.applies_to(controller, [c.name for c in self.controllers]):
                 stack.append(task)
         return stack
-
-    def optimised_index(self) -> str | None:
-        """The recorded index (:mod:`ctrqp.indices`) of the first task that optimises one
-        (:attr:`ctrqp.tasks.Task.recorded_index`), the controllers and their stacks taken in
-        the file's order; ``None`` when no task does. A file without ``[metrics] index``
-        compares this index."""
-        found = (optimised_index(self.build_stack(c)) for c in self.controllers)
-        return next((index for index in found if index is not None), None)
 
     # ------------------------------------------------------------------ running
     def run(self, controller: ControllerSpec | str | None = None, *, progress: bool = False,

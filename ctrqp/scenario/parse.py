@@ -18,7 +18,7 @@ from ctrqp.scenario.options import typed_options
 from ctrqp.scenario.table import Table, list_of_tables
 from ctrqp.scene import Capsule, Cuboid, Obstacle, PointCloud, Sphere, Trajectory, clearance
 from ctrqp.solvers import SOLVERS, parse_spec
-from ctrqp.tasks import task_types
+from ctrqp.tasks import optimised_index, task_types
 
 __all__ = ["CONTROLLER_RESERVED", "load_scenario", "parse_load", "parse_robot", "parse_scenario",
            "read_scenario", "task_reserved"]
@@ -90,9 +90,11 @@ def read_scenario(top: Table, default_name: str = "scenario") -> Scenario:
     scn = Scenario(name=name, description=description, source=source, robot=robot, q0=q0,
                    trajectory=trajectory, dt=dt, wrench=wrench, obstacles=obstacles,
                    tasks=tasks, controllers=controllers, tip0=tip0)
+    # every stack built once, so bad task options fail now; "auto": the first index one climbs
+    climbed = [optimised_index(scn.build_stack(c)) for c in controllers]
     index = metrics.string("index", "auto", choices=("auto", *INDICES))
     if index == "auto":
-        index = scn.optimised_index() or "vmi_weighted"
+        index = next((i for i in climbed if i is not None), "vmi_weighted")
     scn.index = index
     scn.index_sense = metrics.string("sense", INDICES[index].sense, choices=("max", "min"))
     scn.compliance_direction = metrics.optional_vector("compliance_direction", 3, nonzero=True)
@@ -100,8 +102,6 @@ def read_scenario(top: Table, default_name: str = "scenario") -> Scenario:
     if index == "oriented_vmi" and not obstacles:
         raise ScenarioError(f"{source}: metrics.index: 'oriented_vmi' is measured at the point"
                             " closest to an obstacle, and the file has no obstacles")
-    for c in controllers:  # build every stack once so bad task options fail now
-        scn.build_stack(c)
     return scn
 
 
