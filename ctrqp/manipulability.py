@@ -46,12 +46,14 @@ singularity must therefore not rely on this gradient (use damping, e.g. DLS).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ctrqp import ellipsoids
 from ctrqp.errors import ConfigurationError
 
 __all__ = ["IndexValue", "body_vmi", "cmi", "oriented_cmi", "oriented_vmi", "vmi"]
@@ -126,48 +128,30 @@ def _rtol(rtol: float | None, shape: tuple[int, int]) -> float:
     return rtol
 
 
-def _svd(M: np.ndarray, rtol: float):
-    """Thin SVD and whether ``M M^T`` counts as singular."""
-    try:
-        U, s, Vt = np.linalg.svd(M, full_matrices=False)
-    except np.linalg.LinAlgError as exc:  # pragma: no cover - finite input always converges
-        raise ConfigurationError(f"SVD failed: {exc}") from None
-    singular = not s[0] > 0.0 or s[-1] <= rtol * s[0]
-    return U, s, Vt, singular
-
-
-def _others_product(s: np.ndarray) -> np.ndarray:
-    """``p_i = prod_{j != i} s_j`` without division (prefix / suffix products)."""
-    m = len(s)
-    prefix = np.ones(m)
-    suffix = np.ones(m)
-    for i in range(1, m):
-        prefix[i] = prefix[i - 1] * s[i - 1]
-        suffix[m - 1 - i] = suffix[m - i] * s[m - i]
-    return prefix * suffix
-
-
 def _check_value(value: float, what: str) -> float:
-    if not np.isfinite(value):
+    if not math.isfinite(value):
         raise ConfigurationError(f"{what} overflows ({value}): rescale the matrix")
     return float(value)
 
 
 # --------------------------------------------------------------------------- kernels
-def _volume(M: np.ndarray, dM: np.ndarray | None, rtol: float, what: str) -> IndexValue:
-    """``sqrt(det(M M^T))`` and its gradient (Jacobi's formula in product form)."""
-    U, s, Vt, singular = _svd(M, rtol)
-    if singular:
-        return IndexValue(0.0, None if dM is None else np.zeros(dM.shape[2]))
-    with np.errstate(over="ignore", under="ignore"):
-        value = _check_value(float(np.prod(s)), what)
-        if dM is None:
-            return IndexValue(value, None)
-        K = (U * _others_product(s)) @ Vt  # d mu / d M
-        grad = np.einsum("ab,abk->k", K, dM)
-    if not np.isfinite(grad).all():
+_NO_DERIVATIVE = np.zeros((0, 0, 0))
+
+
+def _gradient(grad: np.ndarray, what: str) -> np.ndarray:
+    if not math.isfinite(grad.sum()) and not np.isfinite(grad).all():  # the sum: cheaper
         raise ConfigurationError(f"the gradient of {what} overflows: rescale the matrix")
-    return IndexValue(value, grad)
+    return grad
+
+
+def _volume(M: np.ndarray, dM: np.ndarray | None, rtol: float, what: str) -> IndexValue:
+    """``sqrt(det(M M^T))`` and its gradient (:func:`ctrqp.ellipsoids.volume`)."""
+    value, grad, singular = ellipsoids.volume(
+        M, _NO_DERIVATIVE.reshape(*M.shape, 0) if dM is None else dM, rtol)
+    if singular:
+        return IndexValue(0.0, None if dM is None else grad)
+    value = _check_value(value, what)
+    return IndexValue(value, None if dM is None else _gradient(grad, what))
 
 
 def _direction_derivative(drho: ArrayLike | None, dM: np.ndarray | None, m: int,
@@ -192,23 +176,15 @@ def _direction_derivative(drho: ArrayLike | None, dM: np.ndarray | None, m: int,
 def _oriented(M: np.ndarray, dM: np.ndarray | None, rho: np.ndarray, rtol: float,
               what: str, drho: np.ndarray | None = None) -> IndexValue:
     """``[rho^T (M M^T)^-1 rho]^-1/2`` and its gradient (eq. grad_mu), plus the term
-    ``-mu^3 rho^T (M M^T)^-1 drho_k`` of a direction that moves with ``q``."""
-    U, s, Vt, singular = _svd(M, rtol)
+    ``-mu^3 rho^T (M M^T)^-1 drho_k`` of a direction that moves with ``q``
+    (:func:`ctrqp.ellipsoids.extent`)."""
+    dMk = _NO_DERIVATIVE.reshape(*M.shape, 0) if dM is None else dM
+    value, grad, singular = ellipsoids.extent(
+        M, dMk, rho, np.zeros((M.shape[0], dMk.shape[2])) if drho is None else drho, rtol)
     if singular:
-        return IndexValue(0.0, None if dM is None else np.zeros(dM.shape[2]))
-    scale = s[0]
-    sn = s / scale  # in (rtol, 1]
-    a = (U.T @ rho) / sn  # S_n^-1 U^T rho
-    na = float(np.linalg.norm(a))  # >= 1 since |rho| = 1 and sn <= 1
-    value = _check_value(scale / na, what)
-    if dM is None:
-        return IndexValue(value, None)
-    y = U @ (a / sn)  # (M_n M_n^T)^-1 rho
-    z = Vt.T @ a  # M_n^T y
-    grad = np.einsum("a,abk,b->k", y, dM, z) / na**3
-    if drho is not None:
-        grad -= scale * (y @ drho) / na**3
-    return IndexValue(value, grad)
+        return IndexValue(0.0, None if dM is None else grad)
+    value = _check_value(value, what)
+    return IndexValue(value, None if dM is None else _gradient(grad, what))
 
 
 # --------------------------------------------------------------------------- public API
@@ -251,26 +227,24 @@ def vmi(J: ArrayLike, dJ: ArrayLike | None = None, *, w: ArrayLike | None = None
             f"shape {w.shape}")
     if not np.isfinite(w).all() or not (w > 0.0).all():
         raise ConfigurationError(f"w must be finite and > 0 (W positive definite), got {w}")
-    root = np.sqrt(w)
-    Jw = J / root
-    dJw = None
-    if dJ is not None:
-        dJw = dJ / root[None, :, None]
+    if dJ is None:
         if dw is not None:
-            try:
-                dw = np.asarray(dw, dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise ConfigurationError(f"dw must be a real 2-D array: {exc}") from None
-            if dw.shape != (n, dJ.shape[2]):
-                raise ConfigurationError(
-                    f"dw must have shape {(n, dJ.shape[2])} (dw[i, k] = dW_ii/dq_k, matching "
-                    f"dJ), got {dw.shape}")
-            if not np.isfinite(dw).all():
-                raise ConfigurationError("dw has non-finite entries")
-            # d(W^-1/2)_ii / dq_k = -1/2 w_i^-3/2 dw[i, k]
-            dJw = dJw - 0.5 * J[:, :, None] * (dw / (w * root)[:, None])[None, :, :]
-    elif dw is not None:
-        raise ConfigurationError("dw was given without dJ: the gradient needs dJ")
+            raise ConfigurationError("dw was given without dJ: the gradient needs dJ")
+        return _volume(J / np.sqrt(w), None, _rtol(rtol, J.shape), "the weighted VMI")
+    if dw is None:
+        dw = np.zeros((n, dJ.shape[2]))  # W held constant
+    else:
+        try:
+            dw = np.asarray(dw, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ConfigurationError(f"dw must be a real 2-D array: {exc}") from None
+        if dw.shape != (n, dJ.shape[2]):
+            raise ConfigurationError(
+                f"dw must have shape {(n, dJ.shape[2])} (dw[i, k] = dW_ii/dq_k, matching "
+                f"dJ), got {dw.shape}")
+        if not np.isfinite(dw).all():
+            raise ConfigurationError("dw has non-finite entries")
+    Jw, dJw = ellipsoids.weighted(J, dJ, w, dw)
     return _volume(Jw, dJw, _rtol(rtol, J.shape), "the weighted VMI")
 
 

@@ -16,6 +16,7 @@ matrix with ``np.diag`` where one is needed. ``W^-1/2`` is ``1 / sqrt(w)`` eleme
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
 from ctrqp.errors import ConfigurationError, RobotDefinitionError
@@ -47,6 +48,27 @@ def _exposed_and_limits(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return gamma, lo, hi
 
 
+@njit(cache=True, error_model="numpy")
+def _weight_terms(g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``w_i`` of eq. primary_cost and ``dw_i / dgamma_i`` (inf / NaN where ``g`` is
+    numerically at a limit)."""
+    w = np.empty(len(g))
+    slope = np.empty(len(g))
+    for i in range(len(g)):
+        a = hi[i] - g[i]  # distance to the upper limit (> 0)
+        b = g[i] - lo[i]  # distance to the lower limit (> 0)
+        k = 0.5 * (hi[i] - lo[i]) ** 2
+        d = g[i] - 0.5 * (lo[i] + hi[i])  # g - g_bar
+        inv = 1.0 / (a * a * b * b)
+        f = k * d * inv
+        w[i] = 1.0 + abs(f)
+        if abs(d) <= _EPS8 * max(abs(lo[i]), abs(hi[i])):
+            slope[i] = 0.0  # the kink of |f| at g = g_bar (to rounding of g_bar itself)
+        else:  # f'(g) = k / (a^2 b^2) [1 + 4 (g - g_bar)^2 / (a b)] > 0, |f|' = sign(d) f'
+            slope[i] = np.sign(d) * k * inv * (1.0 + 4.0 * d * d / (a * b))
+    return w, slope
+
+
 def _weights_and_slopes(robot, q) -> tuple[np.ndarray, np.ndarray]:
     """``(w, dw/dgamma)`` for the n tubes, all finite (raises otherwise); see :data:`_LAST`."""
     arr = np.asarray(q, dtype=np.float64)
@@ -54,19 +76,7 @@ def _weights_and_slopes(robot, q) -> tuple[np.ndarray, np.ndarray]:
     if _LAST and _LAST[0][0] is robot and _LAST[0][1] == key:
         return _LAST[0][2]
     g, lo, hi = _exposed_and_limits(robot, q)
-    with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
-        a = hi - g  # distance to the upper limit (> 0)
-        b = g - lo  # distance to the lower limit (> 0)
-        k = 0.5 * (hi - lo) ** 2
-        d = g - 0.5 * (lo + hi)  # g - g_bar
-        inv = 1.0 / (a * a * b * b)
-        f = k * d * inv
-        # f'(g) = k / (a^2 b^2) [1 + 4 (g - g_bar)^2 / (a b)] > 0, so |f|' = sign(g - g_bar) f'
-        fprime = k * inv * (1.0 + 4.0 * d * d / (a * b))
-        w = 1.0 + np.abs(f)
-        # the kink of |f| at g = g_bar: slope 0 there (to rounding of g_bar itself)
-        at_kink = np.abs(d) <= _EPS8 * np.maximum(np.abs(lo), np.abs(hi))
-        slope = np.where(at_kink, 0.0, np.sign(d) * fprime)
+    w, slope = _weight_terms(g, lo, hi)
     if not (np.isfinite(w) & np.isfinite(slope)).all():
         i = int(np.flatnonzero(~(np.isfinite(w) & np.isfinite(slope)))[0])
         raise ConfigurationError(

@@ -1,9 +1,9 @@
 """The one-way architecture, checked on the source: layers, private names, sizes, registries.
 
 Data flows one way: description -> mechanics -> derivatives -> robot / configuration ->
-manipulability, weights, scene -> tasks -> solvers -> indices -> results -> recorder ->
-control -> scenario -> blueprint -> logging / plotting -> batch -> bench -> cli. A module may import
-only from its own package or from lower layers -- also inside functions.
+ellipsoids -> manipulability, weights, scene -> tasks -> solvers -> indices -> results ->
+recorder -> control -> scenario -> blueprint -> logging / plotting -> batch -> bench -> cli. A
+module may import only from its own package or from lower layers -- also inside functions.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ LAYERS = [
     ["derivatives"],
     ["robot", "finite_difference"],
     ["configuration"],
+    ["ellipsoids"],
     ["manipulability", "weights", "scene"],
     ["tasks"],
     ["solvers"],

@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ctrqp.errors import NoSolutionFound, TaskDefinitionError
 from ctrqp.solvers.problem import TaskProblem
@@ -73,23 +74,34 @@ def projection(problem: TaskProblem, max_condition: float, *, what: str,
     A, n = problem.A, problem.n
     if A.shape[0] == 0:
         return Projection(Winv, np.zeros((n, 0)), np.zeros(n), 1.0, A)
+    pinv, primary, cond = _weighted_pinv(Winv, A, problem.b, max_condition, robust)
+    if not cond <= max_condition and not robust:
+        raise NoSolutionFound(
+            f"{what}: J W^-1 J^T ({A.shape[0]} x {A.shape[0]}) is singular or "
+            f"ill-conditioned (condition number {cond:.3g} > {max_condition:.3g}); the "
+            f"rows {list(problem.eq_names)} are dependent or more than the {n} joints can "
+            "serve: use DLS, drop rows or move away from the singularity",
+            problem=problem.as_dict())
+    return Projection(Winv, pinv, primary, cond, A)
+
+
+@njit(cache=True)
+def _weighted_pinv(Winv: np.ndarray, A: np.ndarray, b: np.ndarray, max_condition: float,
+                   robust: bool) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(J#, J# b, cond(A W^-1 A^T))``; ``J#`` from the pseudo-inverse where the condition
+    number exceeds ``max_condition`` and ``robust``, empty where it does and not ``robust``."""
     WAt = Winv @ A.T
     M = A @ WAt
     M = 0.5 * (M + M.T)
     ev = np.linalg.eigvalsh(M)  # M is symmetric positive semi-definite
-    cond = float(ev[-1] / ev[0]) if ev[0] > 0.0 else np.inf
-    if not cond <= max_condition:
-        if not robust:
-            raise NoSolutionFound(
-                f"{what}: J W^-1 J^T ({M.shape[0]} x {M.shape[0]}) is singular or "
-                f"ill-conditioned (condition number {cond:.3g} > {max_condition:.3g}); the "
-                f"rows {list(problem.eq_names)} are dependent or more than the {n} joints can "
-                "serve: use DLS, drop rows or move away from the singularity",
-                problem=problem.as_dict())
+    cond = ev[-1] / ev[0] if ev[0] > 0.0 else np.inf
+    if cond <= max_condition:
+        pinv = WAt @ np.linalg.inv(M)
+    elif robust:
         pinv = WAt @ np.linalg.pinv(M)
     else:
-        pinv = WAt @ np.linalg.inv(M)
-    return Projection(Winv, pinv, pinv @ problem.b, cond, A)
+        return np.zeros((A.shape[1], 0)), np.zeros(A.shape[1]), cond
+    return pinv, pinv @ b, cond
 
 
 def objective_gains(problem: TaskProblem, proj: Projection | None

@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ctrqp.solvers.problem import TaskProblem
 
@@ -76,6 +77,7 @@ def rows(problem: TaskProblem) -> Rows:
     return Rows(np.vstack(C), np.concatenate(d), tuple(names))
 
 
+@njit(cache=True)
 def _pinv(Winv: np.ndarray, M: np.ndarray, rcond: float) -> tuple[np.ndarray, int]:
     """``W^-1 M^T (M W^-1 M^T)^+`` with eigenvalues below ``rcond`` times the largest
     dropped, and the rank kept."""
@@ -88,9 +90,8 @@ def _pinv(Winv: np.ndarray, M: np.ndarray, rcond: float) -> tuple[np.ndarray, in
     rank = int(np.count_nonzero(keep))
     if rank == 0:
         return np.zeros_like(WM), 0
-    if rank < len(ev):
-        V, ev = V[:, keep], ev[keep]
-    return WM @ (V / ev) @ V.T, rank
+    Vk = V[:, keep]
+    return (WM @ (Vk / ev[keep])) @ Vk.T, rank
 
 
 @dataclass(frozen=True)
@@ -110,57 +111,81 @@ class Saturated:
         return x - self.pinv @ (self.M @ x) if self.M.shape[0] else x
 
 
+@njit(cache=True)
 def _scale_interval(C: np.ndarray, d: np.ndarray, u: np.ndarray, v: np.ndarray
                     ) -> tuple[float, float]:
     """``[lo, hi]`` of the scales ``s`` in ``[0, 1]`` with ``C (u + s v) <= d`` (empty when
     ``lo > hi``)."""
     lo, hi = 0.0, 1.0
     room = d - C @ u + TOLERANCE * (1.0 + np.abs(d))
-    for r, c in zip(room.tolist(), (C @ v).tolist(), strict=True):  # a few rows: plain floats
-        if c > 0.0:
-            hi = min(hi, r / c)
-        elif c < 0.0:
-            lo = max(lo, r / c)
-        elif r < 0.0:
+    rate = C @ v
+    for k in range(len(d)):
+        if rate[k] > 0.0:
+            hi = min(hi, room[k] / rate[k])
+        elif rate[k] < 0.0:
+            lo = max(lo, room[k] / rate[k])
+        elif room[k] < 0.0:
             return 1.0, 0.0
     return lo, hi
 
 
-def saturate(problem: TaskProblem, bounds: Rows, Winv: np.ndarray, rcond: float) -> Saturated:
-    """The primary level of the module notes."""
-    A, b, n = problem.A, problem.b, problem.n
-    zeros = np.zeros(max(A.shape[0], len(bounds.d)))
-    active: list[int] = []
+@njit(cache=True)
+def _primary(A, b, C, d, Winv, rcond):
+    """The primary level on arrays: ``(qdot, scale, active rows, pinv, M)`` of the best
+    scaled solution, ``scale = -1`` when even the zero task violates a row."""
+    n, r, m = A.shape[1], len(d), A.shape[0]
+    order = np.empty(r, dtype=np.int64)  # the saturated rows, in the order they were taken
+    taken = 0
     base_rank = -1
-    best: Saturated | None = None
-    is_free = np.ones(len(bounds.d), dtype=bool)
-    for _ in range(len(bounds.d) + 1):
-        M = np.concatenate((A, bounds.C[active]))
+    is_free = np.ones(r, dtype=np.bool_)
+    best = (np.zeros(n), -1.0, order[:0].copy(), np.zeros((n, 0)), np.zeros((0, n)))
+    scaled = 1.0 + np.abs(d)
+    for _ in range(r + 1):
+        active = order[:taken]
+        M = np.empty((m + taken, n))
+        M[:m] = A
+        M[m:] = C[active]
         pinv, rank = _pinv(Winv, M, rcond)
         if base_rank < 0:
             base_rank = rank
-        elif rank < base_rank + len(active):  # the new row depends on the others: stop
+        elif rank < base_rank + taken:  # the new row depends on the others: stop
             break
-        u = pinv @ np.concatenate((zeros[:A.shape[0]], bounds.d[active]))
-        v = pinv @ np.concatenate((b, zeros[:len(active)]))
+        rhs_u = np.zeros(m + taken)
+        rhs_u[m:] = d[active]
+        rhs_v = np.zeros(m + taken)
+        rhs_v[:m] = b
+        u, v = (pinv @ rhs_u, pinv @ rhs_v) if m + taken else (np.zeros(n), np.zeros(n))
         is_free[active] = False
         free = np.flatnonzero(is_free)
-        lo, hi = _scale_interval(bounds.C[free], bounds.d[free], u, v)
-        if lo <= hi and (best is None or hi > best.scale):
-            best = Saturated(u + hi * v, hi, tuple(active), pinv, M)
-        if lo <= hi and hi >= 1.0:
+        lo, hi = _scale_interval(C[free], d[free], u, v)
+        if lo <= hi and hi > best[1]:
+            best = (u + hi * v, hi, active.copy(), pinv, M)
+        if (lo <= hi and hi >= 1.0) or taken >= n:
             break
-        excess = bounds.excess(u + v)[free]
+        Cf = C[free]
+        excess = (Cf @ (u + v) - d[free]) / scaled[free]
         violated = free[excess > TOLERANCE]
-        if violated.size == 0 or len(active) >= n:
+        if violated.size == 0:
             break
-        cv = bounds.C[violated] @ v
-        room = bounds.d[violated] - bounds.C[violated] @ u
-        limits = np.where(cv > 0.0, room / np.where(cv > 0.0, cv, 1.0), -np.inf)
-        active.append(int(violated[int(np.argmin(limits))]))
-    if best is None:  # even the zero task violates a row: stand still (always allowed)
-        return Saturated(np.zeros(n), 0.0, (), np.zeros((n, 0)), np.zeros((0, n)))
+        cv = C[violated] @ v
+        room = d[violated] - C[violated] @ u
+        limits = np.full(len(cv), -np.inf)  # the scale at which each row is reached
+        for k in range(len(cv)):
+            if cv[k] > 0.0:
+                limits[k] = room[k] / cv[k]
+        order[taken] = violated[int(np.argmin(limits))]
+        taken += 1
     return best
+
+
+def saturate(problem: TaskProblem, bounds: Rows, Winv: np.ndarray, rcond: float) -> Saturated:
+    """The primary level of the module notes."""
+    qdot, scale, active, pinv, M = _primary(problem.A, problem.b, bounds.C, bounds.d, Winv,
+                                            rcond)
+    if scale < 0.0:  # even the zero task violates a row: stand still (always allowed)
+        return Saturated(np.zeros(problem.n), 0.0, (), np.zeros((problem.n, 0)),
+                         np.zeros((0, problem.n)))
+    return Saturated(qdot, scale, tuple(int(k) for k in active), pinv, M)
 
 
 def objective_scale(bounds: Rows, qdot: np.ndarray, motion: np.ndarray) -> float:
