@@ -5,12 +5,12 @@ Usage (from the repository root, in the project's environment)::
     python docs/tools/objective_steps.py [--tier mild|broad] [--seed S] [--cases N]
 
 For the first ``N`` obstacle cases of ``ctrqp bench scenarios`` (same draw), TSGP runs the
-case; at every step where the avoidance rows are active, the same TSGP step is taken again
-from that configuration three times: without the body-VMI objective, with its gradient
-including ``d rho / dq`` (the default) and with ``rho`` frozen (eq. grad_mu as the paper
-writes it). It prints, per gradient, the fraction of steps whose recorded index (the
-closest-point oriented VMI after the step) ends above the step without the objective, and
-the median gain.
+case; from every configuration of the run where the avoidance rows are active, its next TSGP
+step is taken three times: without the body-VMI objective, with its gradient including
+``d rho / dq`` and the closest point's slide ``ds / dq`` (the default), and with ``rho`` and
+``s`` frozen (eq. grad_mu as the paper writes it). It prints, per gradient, the fraction of
+steps whose recorded index (the closest-point oriented VMI after the step) ends above the
+step without the objective, and the median gain.
 """
 
 from __future__ import annotations
@@ -59,10 +59,14 @@ def study(tier: str, seed: int, cases: int) -> dict[str, list[float]]:
     for case in range(cases):
         scn, _ = draw("obstacle", tier, seed, case)
         run = scn.run("tsgp", raise_on_failure=False)
-        qs, active = run.arrays["q"], run.arrays["n_active"]
+        qs = run.arrays["q"]
         points = scn.trajectory.points
+        obstacle = next(t for t in scn.build_stack("tsgp") if isinstance(t, ObstacleAvoidance))
         for k in range(min(len(qs), len(points)) - 1):
-            if active[k] < 5:  # tip rows + the rho and k rows
+            try:  # the objective acts from here only where the avoidance is active
+                if not obstacle.closest(Configuration(scn.robot, qs[k], scn.wrench).shape).active:
+                    continue
+            except CtrqpError:
                 continue
             try:
                 after = {v: step_index(scn, qs[k], points[k + 1], v) for v in VARIANTS}
