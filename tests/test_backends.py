@@ -12,7 +12,7 @@ import pytest
 import qpsolvers
 import scipy.sparse as sp
 
-from ctrqp.solvers.backends import DEFAULT_SETTINGS, eliminated, solve_qp
+from ctrqp.solvers.backends import DEFAULT_SETTINGS, eliminated, polish, solve_qp
 
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -101,3 +101,28 @@ def test_proxqp_on_a_problem_it_called_infeasible():
     default = {k: v for k, v in DEFAULT_SETTINGS["proxqp"].items() if "_inf" not in k}
     assert not qpsolvers.solve_problem(qpsolvers.Problem(*args), solver="proxqp",
                                        **default).found  # the reason for the direct call
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_polish_turns_a_rough_answer_into_the_exact_optimum(seed):
+    """A point 1e-7 off the optimum (daqp's, to round-off) reveals the active set; polishing
+    solves its KKT system and returns the optimum itself. From any other point it returns the
+    optimum or the point as it was, never another point."""
+    rng = np.random.default_rng(seed)
+    problem = _random_problem(rng)
+    exact = qpsolvers.solve_qp(*problem, solver="daqp")
+    assert exact is not None
+    tol = 1e-9 * (1.0 + np.abs(exact).max())
+    x, polished = polish(*problem, exact + 1e-7 * rng.normal(size=exact.shape))
+    assert polished
+    np.testing.assert_allclose(x, exact, atol=tol)
+    outcomes = set()
+    for _ in range(20):
+        start = exact + rng.normal(scale=0.3, size=exact.shape)
+        x, polished = polish(*problem, start)
+        outcomes.add(polished)
+        if polished:
+            np.testing.assert_allclose(x, exact, atol=tol)
+        else:
+            np.testing.assert_array_equal(x, start)
+    assert False in outcomes  # some starts reveal a wrong active set

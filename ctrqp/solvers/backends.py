@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import qpsolvers
 import scipy.sparse as sp
+from numba import njit
 
 from ctrqp.errors import SolverNotAvailable
 
@@ -171,19 +172,47 @@ def polish(P, q, G, h, A, b, lb, ub, x: np.ndarray) -> tuple[np.ndarray, bool]:
 def _kkt(P, q, Aeq, beq, C, d, active) -> np.ndarray | None:
     """The equality-constrained optimum with ``C[active] x = d[active]``, if it is the
     optimum of the whole problem (feasible, stationary, multipliers >= 0)."""
-    n = P.shape[0]
-    M = np.vstack([Aeq, C[active]])
-    K = np.block([[P, M.T], [M, np.zeros((M.shape[0], M.shape[0]))]])
-    rhs = np.concatenate([-q, beq, d[active]])
-    sol, *_ = np.linalg.lstsq(K, rhs, rcond=None)
-    xp, mult = sol[:n], sol[n + Aeq.shape[0]:]
-    free = np.setdiff1d(np.arange(len(d)), active)
-    keeps = np.all(C[free] @ xp <= d[free] + 1e-10 * (1.0 + np.abs(d[free])))
-    holds = np.allclose(M @ xp, rhs[n:], rtol=1e-9, atol=1e-13)
-    stationary = np.linalg.norm(P @ xp + q + M.T @ sol[n:]) <= 1e-8 * (
-        1.0 + np.linalg.norm(q) + np.linalg.norm(P @ xp))
-    signs = np.all(mult >= -1e-8 * (1.0 + np.abs(mult).max(initial=0.0)))
-    return xp if keeps and holds and stationary and signs else None
+    xp, optimal = _kkt_point(P, np.ascontiguousarray(q, dtype=np.float64), Aeq,
+                             np.ascontiguousarray(beq, dtype=np.float64), C, d, active)
+    return xp if optimal else None
+
+
+@njit(cache=True)
+def _kkt_point(P, q, Aeq, beq, C, d, active):
+    """``(x, optimal)`` of :func:`_kkt`: the least-squares solution of the KKT system (the
+    rank cut at machine precision, as NumPy's ``lstsq``) and whether it keeps the other rows,
+    meets the active ones, is stationary and has multipliers >= 0."""
+    n, me, ma = P.shape[0], Aeq.shape[0], len(active)
+    m = me + ma
+    M = np.empty((m, n))
+    M[:me] = Aeq
+    rhs = np.empty(n + m)
+    rhs[:n] = -q
+    rhs[n:n + me] = beq
+    for i in range(ma):
+        M[me + i] = C[active[i]]
+        rhs[n + me + i] = d[active[i]]
+    K = np.zeros((n + m, n + m))
+    K[:n, :n] = P
+    K[:n, n:] = M.T
+    K[n:, :n] = M
+    sol = np.linalg.lstsq(K, rhs, rcond=np.finfo(np.float64).eps * (n + m))[0]
+    xp = sol[:n].copy()
+    is_active = np.zeros(len(d), dtype=np.bool_)
+    is_active[active] = True
+    for r in range(len(d)):  # keeps every other row
+        if not is_active[r] and not C[r] @ xp <= d[r] + 1e-10 * (1.0 + abs(d[r])):
+            return xp, False
+    for r in range(m):  # meets the active ones (NumPy's allclose, rtol 1e-9, atol 1e-13)
+        if not abs(M[r] @ xp - rhs[n + r]) <= 1e-13 + 1e-9 * abs(rhs[n + r]):
+            return xp, False
+    Px = P @ xp
+    residual = Px + q + M.T @ sol[n:] if m else Px + q
+    if not np.linalg.norm(residual) <= 1e-8 * (1.0 + np.linalg.norm(q) + np.linalg.norm(Px)):
+        return xp, False
+    mult = sol[n + me:]
+    largest = np.abs(mult).max() if ma else 0.0
+    return xp, bool(np.all(mult >= -1e-8 * (1.0 + largest)))
 
 
 def eliminated(P, q, G, h, A, b, lb, ub) -> tuple[tuple, np.ndarray, np.ndarray]:
