@@ -14,8 +14,8 @@ from the thin SVD ``M = U S V^T``, no division by small singular values.
 The derivative arrays carry the differentiation variable last (``dM[:, :, k]``); pass one
 with no such variable (``m x n x 0``) for the value alone. ``singular`` is true where
 ``s_min <= rtol s_max`` or ``M = 0``: the value is then 0 and the gradient zero. Small
-arrays, so the loops are plain: one call costs about a tenth of NumPy's SVD and ``einsum``
-in Python.
+arrays, so the loops are plain: a call on a 3 x 6 Jacobian with its 6 derivatives takes about
+7 us, SVD included (NumPy's SVD call alone took 14-23 us).
 """
 
 from __future__ import annotations

@@ -50,10 +50,6 @@ class Rows:
     d: np.ndarray
     names: tuple[str, ...]
 
-    def excess(self, qdot: np.ndarray) -> np.ndarray:
-        """``C q-dot - d`` scaled by ``1 + |d|`` (> 0 where a row is violated)."""
-        return (self.C @ qdot - self.d) / (1.0 + np.abs(self.d))
-
 
 def rows(problem: TaskProblem) -> Rows:
     """Every inequality the problem carries as rows: the stack's ``G q-dot <= h``, its finite
