@@ -53,7 +53,7 @@ from ctrqp.errors import (
     TargetReachWarning,
     UnstableEquilibriumWarning,
 )
-from ctrqp.indices import INDICES
+from ctrqp.indices import DEFAULT_INDEX, INDICES
 from ctrqp.mechanics.loads import warn_compressive_load
 from ctrqp.recorder import Recorder, unit_direction
 from ctrqp.results import SimulationResult
@@ -230,7 +230,7 @@ def _checked(trajectory, solver, dt, index, index_sense, controller,
     """Validated ``(trajectory, solver, dt, controller name, index, its sense)`` of
     :func:`simulate` (``index="auto"`` and ``index_sense=None`` resolved for ``stack``)."""
     if index == "auto":
-        index = optimised_index(stack) or "vmi_weighted"
+        index = optimised_index(stack) or DEFAULT_INDEX
     if index not in INDICES:
         raise ValueError(f"index must be 'auto' or one of {tuple(INDICES)}, got {index!r}")
     if index_sense is None:
@@ -257,12 +257,12 @@ def simulate(robot: RobotDescription, q0, trajectory: Trajectory | np.ndarray,
              raise_on_failure: bool = True, keep_shapes: bool = True) -> SimulationResult:
     """Run the closed loop of the module notes and return what it recorded.
 
-    ``stack``: a list of tasks (those that follow the trajectory re-targeted each step);
-    ``solver``: a solver or a name (:func:`~ctrqp.solvers.make_solver`); ``wrench``: the tip
-    wrench ``[F, L]`` (world frame); ``index``: the optimised index of :mod:`ctrqp.indices`
-    (``"auto"``: :func:`ctrqp.tasks.optimised_index`, else ``vmi_weighted``), ``index_sense``
-    ``"max"`` / ``"min"`` (default: its own); ``compliance_direction``: the recorded oriented
-    compliance's ``nu`` (default: the force's, or -e3); ``keep_shapes=False``: no backbones.
+    ``stack``: tasks (those that follow the trajectory re-targeted each step); ``solver``: a
+    solver or a name (:func:`~ctrqp.solvers.make_solver`); ``wrench``: ``[F, L]`` at the tip
+    (world frame); ``index``: the optimised index (``"auto"``: :func:`~ctrqp.tasks.optimised_index`,
+    else :data:`~ctrqp.indices.DEFAULT_INDEX`), ``index_sense``: ``"max"`` / ``"min"`` (default:
+    its own); ``compliance_direction``: the recorded compliance's ``nu`` (default: the force's, or
+    -e3); ``keep_shapes=False``: no backbones.
 
     Raises :class:`SimulationError` (with ``.step`` and the partial ``.result``) if a step
     fails and ``raise_on_failure``; otherwise returns the partial result with ``error`` set.

@@ -37,7 +37,8 @@ from ctrqp.errors import CtrqpError
 from ctrqp.scene.queries import Contact
 from ctrqp.weights import joint_limit_weights
 
-__all__ = ["INDICES", "RecordContext", "RecordedIndex", "index_names", "register_index"]
+__all__ = ["DEFAULT_INDEX", "INDICES", "RecordContext", "RecordedIndex", "index_names",
+           "register_index"]
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,10 @@ class RecordedIndex:
 
 INDICES: dict[str, RecordedIndex] = {}
 """The registry: every index recorded at every step, by name, in registration order."""
+
+DEFAULT_INDEX = "vmi_weighted"
+"""The compared index of a run whose stack climbs none (``index="auto"``, see
+:func:`ctrqp.tasks.optimised_index`)."""
 
 
 def register_index(index: RecordedIndex) -> RecordedIndex:

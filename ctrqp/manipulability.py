@@ -138,20 +138,25 @@ def _check_value(value: float, what: str) -> float:
 _NO_DERIVATIVE = np.zeros((0, 0, 0))
 
 
-def _gradient(grad: np.ndarray, what: str) -> np.ndarray:
+def _index_value(value: float, grad: np.ndarray, singular: bool, with_gradient: bool,
+                 what: str) -> IndexValue:
+    """A kernel's answer as an :class:`IndexValue` (0 and a zero gradient where singular),
+    overflow of the value or the gradient reported."""
+    if singular:
+        return IndexValue(0.0, grad if with_gradient else None)
+    value = _check_value(value, what)
+    if not with_gradient:
+        return IndexValue(value, None)
     if not math.isfinite(grad.sum()) and not np.isfinite(grad).all():  # the sum: cheaper
         raise ConfigurationError(f"the gradient of {what} overflows: rescale the matrix")
-    return grad
+    return IndexValue(value, grad)
 
 
 def _volume(M: np.ndarray, dM: np.ndarray | None, rtol: float, what: str) -> IndexValue:
     """``sqrt(det(M M^T))`` and its gradient (:func:`ctrqp.ellipsoids.volume`)."""
     value, grad, singular = ellipsoids.volume(
         M, _NO_DERIVATIVE.reshape(*M.shape, 0) if dM is None else dM, rtol)
-    if singular:
-        return IndexValue(0.0, None if dM is None else grad)
-    value = _check_value(value, what)
-    return IndexValue(value, None if dM is None else _gradient(grad, what))
+    return _index_value(value, grad, singular, dM is not None, what)
 
 
 def _direction_derivative(drho: ArrayLike | None, dM: np.ndarray | None, m: int,
@@ -181,10 +186,7 @@ def _oriented(M: np.ndarray, dM: np.ndarray | None, rho: np.ndarray, rtol: float
     dMk = _NO_DERIVATIVE.reshape(*M.shape, 0) if dM is None else dM
     value, grad, singular = ellipsoids.extent(
         M, dMk, rho, np.zeros((M.shape[0], dMk.shape[2])) if drho is None else drho, rtol)
-    if singular:
-        return IndexValue(0.0, None if dM is None else grad)
-    value = _check_value(value, what)
-    return IndexValue(value, None if dM is None else _gradient(grad, what))
+    return _index_value(value, grad, singular, dM is not None, what)
 
 
 # --------------------------------------------------------------------------- public API

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ctrqp.errors import CtrqpError, ScenarioError, SceneError
-from ctrqp.indices import INDICES
+from ctrqp.indices import DEFAULT_INDEX, INDICES
 from ctrqp.robot import PRESETS, Robot, Tube, preset
 from ctrqp.scenario.model import ControllerSpec, Scenario, TaskSpec
 from ctrqp.scenario.options import typed_options
@@ -94,7 +94,7 @@ def read_scenario(top: Table, default_name: str = "scenario") -> Scenario:
     climbed = [optimised_index(scn.build_stack(c)) for c in controllers]
     index = metrics.string("index", "auto", choices=("auto", *INDICES))
     if index == "auto":
-        index = next((i for i in climbed if i is not None), "vmi_weighted")
+        index = next((i for i in climbed if i is not None), DEFAULT_INDEX)
     scn.index = index
     scn.index_sense = metrics.string("sense", INDICES[index].sense, choices=("max", "min"))
     scn.compliance_direction = metrics.optional_vector("compliance_direction", 3, nonzero=True)

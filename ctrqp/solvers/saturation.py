@@ -128,7 +128,8 @@ def _scale_interval(C: np.ndarray, d: np.ndarray, u: np.ndarray, v: np.ndarray
 @njit(cache=True)
 def _primary(A, b, C, d, Winv, rcond):
     """The primary level on arrays: ``(qdot, scale, active rows, pinv, M)`` of the best
-    scaled solution, ``scale = -1`` when even the zero task violates a row."""
+    scaled solution; ``(0, -1, no row, n x 0, 0 x n)`` when even the zero task violates a
+    row."""
     n, r, m = A.shape[1], len(d), A.shape[0]
     order = np.empty(r, dtype=np.int64)  # the saturated rows, in the order they were taken
     taken = 0
@@ -153,13 +154,13 @@ def _primary(A, b, C, d, Winv, rcond):
         u, v = (pinv @ rhs_u, pinv @ rhs_v) if m + taken else (np.zeros(n), np.zeros(n))
         is_free[active] = False
         free = np.flatnonzero(is_free)
-        lo, hi = _scale_interval(C[free], d[free], u, v)
+        Cf, df = C[free], d[free]
+        lo, hi = _scale_interval(Cf, df, u, v)
         if lo <= hi and hi > best[1]:
             best = (u + hi * v, hi, active.copy(), pinv, M)
         if (lo <= hi and hi >= 1.0) or taken >= n:
             break
-        Cf = C[free]
-        excess = (Cf @ (u + v) - d[free]) / scaled[free]
+        excess = (Cf @ (u + v) - df) / scaled[free]
         violated = free[excess > TOLERANCE]
         if violated.size == 0:
             break
@@ -175,13 +176,11 @@ def _primary(A, b, C, d, Winv, rcond):
 
 
 def saturate(problem: TaskProblem, bounds: Rows, Winv: np.ndarray, rcond: float) -> Saturated:
-    """The primary level of the module notes."""
+    """The primary level of the module notes; where even the zero task violates a row, stand
+    still (always allowed: the kernel's answer is then ``q-dot = 0`` with no row)."""
     qdot, scale, active, pinv, M = _primary(problem.A, problem.b, bounds.C, bounds.d, Winv,
                                             rcond)
-    if scale < 0.0:  # even the zero task violates a row: stand still (always allowed)
-        return Saturated(np.zeros(problem.n), 0.0, (), np.zeros((problem.n, 0)),
-                         np.zeros((0, problem.n)))
-    return Saturated(qdot, scale, tuple(int(k) for k in active), pinv, M)
+    return Saturated(qdot, max(scale, 0.0), tuple(int(k) for k in active), pinv, M)
 
 
 def objective_scale(bounds: Rows, qdot: np.ndarray, motion: np.ndarray) -> float:
