@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ctrqp.errors import ConfigurationError, RobotDefinitionError
-from ctrqp.joint_space import JOINT_MARGIN, JointSpace, Kinks
+from ctrqp.joint_space import JOINT_MARGIN, JointSpace, Kinks, valid_q
 
 __all__ = ["DEFAULT_MAX_STEP", "ENDS_TOLERANCE", "JOINT_MARGIN", "JointSpace", "Kinks",
            "RobotDescription", "Tube", "joint_name", "joint_names"]
@@ -185,11 +185,14 @@ class RobotDescription:
         """Tube lengths ``l_i`` (m)."""
         return self.tube_table[:, 4].copy()
 
-    @property
+    @functools.cached_property
     def gamma_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(gamma_min, gamma_max)`` arrays (m)."""
-        return (np.array([t.gamma_min for t in self.tubes]),
-                np.array([t.gamma_max for t in self.tubes]))
+        """``(gamma_min, gamma_max)`` arrays (m; read-only)."""
+        lo = np.array([t.gamma_min for t in self.tubes], dtype=np.float64)
+        hi = np.array([t.gamma_max for t in self.tubes], dtype=np.float64)
+        lo.setflags(write=False)
+        hi.setflags(write=False)
+        return lo, hi
 
     @property
     def gamma_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -264,13 +267,8 @@ class RobotDescription:
             raise ConfigurationError(
                 f"q must have {self.dof} entries [alpha_1, beta_1, ..., alpha_n, beta_n], got "
                 f"shape {arr.shape}")
-        if not np.isfinite(arr).all():
-            bad = [k for k in range(self.dof) if not np.isfinite(arr[k])]
-            raise ConfigurationError(f"q has non-finite entries at indices {bad}: {arr}")
-        betas = arr[1::2]
-        ends = betas + self.tube_table[:, 4]
-        if (betas > 0.0).any() or ends[-1] <= 0.0 or (ends[:-1] < ends[1:] - ENDS_TOLERANCE).any():
-            _refuse_ends(betas, ends)
+        if not valid_q(arr, self.tube_table, ENDS_TOLERANCE):
+            _refuse_q(arr, self.tube_table[:, 4])
         if strict:
             self._check_limits(arr)
         return arr
@@ -361,8 +359,13 @@ class RobotDescription:
         return q
 
 
-def _refuse_ends(betas: np.ndarray, ends: np.ndarray) -> None:
-    """Raise for the first base past the constraint plane or tube end out of order."""
+def _refuse_q(q: np.ndarray, lengths: np.ndarray) -> None:
+    """Raise for why ``q`` fails :func:`~ctrqp.joint_space.valid_q` (the first reason)."""
+    if not np.isfinite(q).all():
+        bad = [k for k in range(q.shape[0]) if not np.isfinite(q[k])]
+        raise ConfigurationError(f"q has non-finite entries at indices {bad}: {q}")
+    betas = q[1::2]
+    ends = betas + lengths
     for i, beta in enumerate(betas, start=1):
         if beta > 0.0:
             raise ConfigurationError(

@@ -7,11 +7,13 @@ step checks read them.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-__all__ = ["JOINT_MARGIN", "JointSpace", "Kinks"]
+__all__ = ["JOINT_MARGIN", "JointSpace", "Kinks", "valid_q"]
 
 
 JOINT_MARGIN = 1e-4
@@ -86,3 +88,22 @@ class Kinks:
         taus = -h0[crossing] / rate[crossing]
         j = int(np.argmin(taus))
         return float(taus[j]), int(crossing[j])
+
+
+@njit(cache=True)
+def valid_q(q: np.ndarray, table: np.ndarray, tolerance: float) -> bool:
+    """Whether the joint vector ``q`` passes the checks of
+    :meth:`ctrqp.description.RobotDescription.check_q` without ``strict``: finite, every
+    ``beta_i <= 0``, the tube ends ``s_e,i = beta_i + l_i`` in order within ``tolerance``
+    and ``s_e,n > 0`` (``table``: the tube table, lengths in column 4)."""
+    for k in range(q.shape[0]):
+        if not math.isfinite(q[k]):
+            return False
+    previous = math.inf
+    for i in range(table.shape[0]):
+        beta = q[2 * i + 1]
+        end = beta + table[i, 4]
+        if beta > 0.0 or previous < end - tolerance:
+            return False
+        previous = end
+    return previous > 0.0

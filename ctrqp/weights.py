@@ -15,11 +15,15 @@ matrix with ``np.diag`` where one is needed. ``W^-1/2`` is ``1 / sqrt(w)`` eleme
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
+from ctrqp.description import ENDS_TOLERANCE
 from ctrqp.errors import ConfigurationError, RobotDefinitionError
+from ctrqp.joint_space import valid_q
 
 __all__ = ["joint_limit_weights", "joint_limit_weights_derivative"]
 
@@ -49,6 +53,30 @@ def _exposed_and_limits(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, error_model="numpy")
+def _weights_at(q: np.ndarray, table: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                tolerance: float) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``(w, dw/dgamma, ok)`` at the joints ``q`` in one call: ``ok`` where ``q`` is valid
+    (:func:`~ctrqp.joint_space.valid_q`), every exposed length strictly inside finite limits
+    and the weights finite (the caller reports what is wrong otherwise)."""
+    n = table.shape[0]
+    g = np.empty(n)
+    if not valid_q(q, table, tolerance):
+        return g, g, False
+    for i in range(n):
+        g[i] = q[2 * i + 1] + table[i, 4]
+        if i > 0:
+            g[i - 1] -= g[i]
+    for i in range(n):
+        if not (math.isfinite(lo[i]) and math.isfinite(hi[i]) and lo[i] < g[i] < hi[i]):
+            return g, g, False
+    w, slope = _weight_terms(g, lo, hi)
+    for i in range(n):
+        if not (math.isfinite(w[i]) and math.isfinite(slope[i])):
+            return w, slope, False
+    return w, slope, True
+
+
+@njit(cache=True, error_model="numpy")
 def _weight_terms(g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``w_i`` of eq. primary_cost and ``dw_i / dgamma_i`` (inf / NaN where ``g`` is
     numerically at a limit)."""
@@ -75,7 +103,13 @@ def _weights_and_slopes(robot, q) -> tuple[np.ndarray, np.ndarray]:
     key = (arr.shape, arr.tobytes())
     if _LAST and _LAST[0][0] is robot and _LAST[0][1] == key:
         return _LAST[0][2]
-    g, lo, hi = _exposed_and_limits(robot, q)
+    lo, hi = robot.gamma_limits
+    if arr.shape == (robot.dof,):
+        w, slope, ok = _weights_at(arr, robot.tube_table, lo, hi, ENDS_TOLERANCE)
+        if ok:
+            _LAST[:] = [(robot, key, (w, slope))]
+            return w, slope
+    g, lo, hi = _exposed_and_limits(robot, q)  # raises, naming what is wrong
     w, slope = _weight_terms(g, lo, hi)
     if not (np.isfinite(w) & np.isfinite(slope)).all():
         i = int(np.flatnonzero(~(np.isfinite(w) & np.isfinite(slope)))[0])

@@ -416,3 +416,31 @@ def test_random_alpha_gamma_raise_named_error_or_are_valid(robot, alpha, gamma):
         return
     assert np.all(np.isfinite(q))
     np.testing.assert_allclose(robot.exposed_lengths(q), gamma, rtol=1e-12, atol=1e-15)
+
+
+def test_valid_q_agrees_with_check_q(robot):
+    """The one-call test of check_q's common case accepts exactly what the step-by-step checks
+    accept: random joint vectors around the boundaries (bases at the plane, tube ends equal
+    to within the tolerance, the outer tube barely exposed), some non-finite."""
+    from ctrqp.description import ENDS_TOLERANCE
+    from ctrqp.joint_space import valid_q
+
+    rng = np.random.default_rng(7)
+    lengths = robot.lengths
+    accepted = 0
+    for k in range(3000):
+        ends = rng.choice([0.0, 0.05, 0.1, 0.15], size=3) + rng.choice(
+            [0.0, ENDS_TOLERANCE, -ENDS_TOLERANCE, 2 * ENDS_TOLERANCE, 1e-3], size=3)
+        q = np.zeros(6)
+        q[0::2] = rng.uniform(-3, 3, 3)
+        q[1::2] = np.minimum(ends - lengths, rng.choice([0.0, 1e-9], size=3, p=[0.9, 0.1]))
+        if k % 50 == 0:
+            q[rng.integers(6)] = rng.choice([math.nan, math.inf])
+        try:
+            robot.check_q(q)
+            ok = True
+        except ConfigurationError:
+            ok = False
+        assert valid_q(q, robot.tube_table, ENDS_TOLERANCE) == ok, q
+        accepted += ok
+    assert 0 < accepted < 3000

@@ -147,3 +147,19 @@ def test_infinite_limits_raise():
     q = r.q_from(alpha=[0, 0, 0], gamma=[0.05, 0.05, 0.05])
     with pytest.raises(RobotDefinitionError, match="finite"):
         joint_limit_weights(r, q)
+
+
+def test_one_call_path_is_the_step_by_step_formula(robot):
+    """The weights computed in one kernel call (exposed lengths, limits and weights) are the
+    bits of the exposed lengths fed to the formula, on random joint vectors."""
+    from ctrqp import weights
+
+    rng = np.random.default_rng(3)
+    lo, hi = robot.gamma_limits
+    for _ in range(200):
+        q = robot.random_q(rng)
+        weights._LAST.clear()
+        w, slope = weights._weights_and_slopes(robot, q)
+        w0, slope0 = weights._weight_terms(robot.exposed_lengths(q), lo, hi)
+        np.testing.assert_array_equal(w, w0)
+        np.testing.assert_array_equal(slope, slope0)

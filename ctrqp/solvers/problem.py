@@ -58,6 +58,7 @@ class TaskProblem:
     """Per equality row: 0 for a hard row, the task's ``cost`` for a soft one."""
     row_level: np.ndarray | None = field(default=None, repr=False)
     """Per equality row: the task's ``priority`` (0 is the highest)."""
+    _slack_memo: list = field(default_factory=list, init=False, repr=False, compare=False)
 
     @property
     def has_soft_rows(self) -> bool:
@@ -88,7 +89,14 @@ class TaskProblem:
 
     def _slacks(self, qdot: np.ndarray):
         """(slack, scale, names) of every inequality row and finite bound, slack >= 0 when
-        satisfied."""
+        satisfied (the last ``qdot``'s kept: the active set and the violations share it)."""
+        key = qdot.tobytes()
+        if self._slack_memo and self._slack_memo[0] == key:
+            return self._slack_memo[1]
+        self._slack_memo[:] = [key, self._slack_values(qdot)]
+        return self._slack_memo[1]
+
+    def _slack_values(self, qdot: np.ndarray):
         parts: list[np.ndarray] = []
         scales: list[np.ndarray] = []
         names: list[str] = []
@@ -228,15 +236,20 @@ class _Assembly:
         n = self.n
         W = np.eye(n) if self.W is None else 0.5 * (self.W + self.W.T)
         return TaskProblem(
-            n=n, dt=dt, A=np.vstack(self.A) if self.A else np.zeros((0, n)),
-            b=np.concatenate(self.b) if self.b else np.zeros(0),
+            n=n, dt=dt, A=_stacked(self.A, (0, n)), b=_stacked(self.b, (0,)),
             eq_names=tuple(self.eq_names), W=W, objectives=self.objectives,
-            G=np.vstack(self.G) if self.G else np.zeros((0, n)),
-            h=np.concatenate(self.h) if self.h else np.zeros(0),
+            G=_stacked(self.G, (0, n)), h=_stacked(self.h, (0,)),
             ineq_names=tuple(self.ineq_names), lb=self.lb, ub=self.ub,
             lb_names=self.lb_names, ub_names=self.ub_names,
             row_hessians=np.concatenate(self.dA) if self.dA else None,
             row_cost=np.array(self.cost), row_level=np.array(self.level, dtype=int))
+
+
+def _stacked(blocks: list[np.ndarray], empty: tuple[int, ...]) -> np.ndarray:
+    """The blocks (rows or vectors) one after the other; a single block as it is."""
+    if len(blocks) == 1:
+        return blocks[0]
+    return np.concatenate(blocks) if blocks else np.zeros(empty)
 
 
 def _factor_weight(problem: TaskProblem) -> TaskProblem:
