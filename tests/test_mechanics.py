@@ -610,3 +610,30 @@ def test_load_continuation_stays_on_the_loaded_branch():
     for lam in np.linspace(0.0, 1.0, 101)[1:]:
         shape = robot.solve(q, lam * w, guess=shape)
     np.testing.assert_allclose(cold.y_u0, shape.y_u0, atol=1e-8)
+
+
+@pytest.mark.parametrize("loaded", [False, True])
+def test_shape_arrays_are_the_path_and_the_torsional_moment(loaded):
+    """A shape's backbone arrays are the integrator's path rows, and its moment's z
+    component is ``G sum_i J_i u_iz`` over the tubes present at each sample (NumPy)."""
+    from ctrqp.mechanics import core
+
+    robot = paper_robot()
+    q = robot.q_from(alpha=[0.4, 2.0, -1.0], gamma=[0.06, 0.05, 0.04])
+    w = np.array([0.1, -0.05, 0.2, 1e-3, 0.0, 2e-3]) if loaded else np.zeros(6)
+    shape = robot.solve(q, w)
+    tp = robot.tube_table
+    path = core.evaluate(tp, shape.q, shape.wrench, shape.y_u0, np.zeros((17, 0)), 0,
+                         np.zeros(0), robot.max_step)[3]
+    n = robot.n
+    np.testing.assert_array_equal(shape.s, path[:, 0])
+    np.testing.assert_array_equal(shape.rotations, path[:, 1:10].reshape(-1, 3, 3))
+    np.testing.assert_array_equal(shape.positions, path[:, 10:13])
+    np.testing.assert_array_equal(shape.theta, path[:, 13:12 + n])
+    np.testing.assert_array_equal(shape.torsion, path[:, 12 + n:12 + 2 * n])
+    np.testing.assert_array_equal(shape.moment[:, :2], path[:, 12 + 2 * n:])
+    ends = shape.q[1::2] + robot.lengths
+    present = shape.s[:, None] <= ends[None, :] + 1e-15
+    m_z = np.sum(present * tp[None, :, 1] * shape.torsion, axis=1)
+    np.testing.assert_array_equal(shape.moment[:, 2], m_z)
+    assert present[-1].sum() == 1 and present[0].all()

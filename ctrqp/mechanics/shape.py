@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 
 if TYPE_CHECKING:
     from ctrqp.description import RobotDescription
@@ -170,16 +171,30 @@ class Shape:
     def from_path(cls, robot: RobotDescription, q: np.ndarray, wrench: np.ndarray, path: np.ndarray,
                   **solution) -> Shape:
         """Build a shape from the core's ``path`` rows ``[s, R (9), p (3), theta, u_z, m_xy]``."""
-        n = robot.n
-        s = path[:, 0].copy()
-        rotations = path[:, 1:10].reshape(-1, 3, 3).copy()
-        positions = path[:, 10:13].copy()
-        theta = path[:, 13:12 + n].copy()
-        torsion = path[:, 12 + n:12 + 2 * n].copy()
-        m_xy = path[:, 12 + 2 * n:14 + 2 * n]
-        ends = q[1::2] + robot.lengths
-        present = s[:, None] <= ends[None, :] + 1e-15
-        m_z = np.sum(present * robot.tube_table[None, :, 1] * torsion, axis=1)
-        moment = np.column_stack([m_xy, m_z])
+        s, rotations, positions, theta, torsion, moment = _split_path(
+            np.ascontiguousarray(path), robot.tube_table, np.asarray(q, dtype=np.float64))
         return cls(robot=robot, q=q, wrench=wrench, s=s, positions=positions,
                    rotations=rotations, theta=theta, torsion=torsion, moment=moment, **solution)
+
+
+@njit(cache=True)
+def _split_path(path: np.ndarray, table: np.ndarray, q: np.ndarray):
+    """The backbone arrays of :meth:`Shape.from_path` (``s``, ``R``, ``p``, ``theta``,
+    ``u_z``, ``m^b``), ``m_z = G sum_i J_i u_iz`` over the tubes present at each sample (a
+    tube's end counts within 1e-15 m)."""
+    N, n = path.shape[0], table.shape[0]
+    s = path[:, 0].copy()
+    rotations = path[:, 1:10].copy().reshape(N, 3, 3)
+    positions = path[:, 10:13].copy()
+    theta = path[:, 13:12 + n].copy()
+    torsion = path[:, 12 + n:12 + 2 * n].copy()
+    moment = np.empty((N, 3))
+    for k in range(N):
+        moment[k, 0] = path[k, 12 + 2 * n]
+        moment[k, 1] = path[k, 13 + 2 * n]
+        m_z = 0.0
+        for i in range(n):
+            present = 1.0 if s[k] <= q[2 * i + 1] + table[i, 4] + 1e-15 else 0.0
+            m_z += present * table[i, 1] * torsion[k, i]
+        moment[k, 2] = m_z
+    return s, rotations, positions, theta, torsion, moment
