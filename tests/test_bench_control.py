@@ -34,6 +34,9 @@ def test_scenarios_one_case_each(tmp_path, capsys):
         assert summary["cases"] == 1 and "tsgp" in summary["controllers"]
         tsgp = summary["controllers"]["tsgp"]
         assert tsgp["completed"] == 1 and tsgp["joint_space_stops"] == 0
+        for goal, fraction in summary["goals"].items():  # a case misses a goal or meets it
+            if goal in summary["misses"]:
+                assert summary["misses"][goal] == ([] if fraction == 1.0 else [0])
     again = scenarios.bench_scenarios(samples=1, workers=1, quiet=True,
                                       scenarios=("square",))
     first = next(r for r in result["records"] if r["scenario"] == "square")

@@ -25,7 +25,8 @@ completes it with a max position error within :data:`FEASIBLE_ERROR`. The paper'
 scenario (:data:`PAPER_METRIC`) decides who *wins* a case. The goal fractions compare TSGP
 with RR on the feasible cases; ``index_at_least_rr_where_rr_tracks`` restricts the index
 comparison to the cases where RR itself stays within :data:`FEASIBLE_ERROR` (elsewhere RR's
-index is that of configurations off the path). Cases are drawn from
+index is that of configurations off the path); the summary lists, per goal, the cases TSGP
+misses (their numbers: :func:`draw` rebuilds one). Cases are drawn from
 ``numpy.random.default_rng((seed, scenario, case))``, so the benchmark is deterministic for a
 seed, whatever the number of worker processes.
 """
@@ -249,40 +250,51 @@ def summarise(records: list[dict]) -> dict:
                                           for r in runs),
                 "wins": sum(_winner(r) == c for r in feasible),
             }
+        goals, misses = _goals(name, feasible)
         out[name] = {"cases": len(recs), "feasible": len(feasible),
-                     "controllers": rows, "goals": _goals(name, feasible)}
+                     "controllers": rows, "goals": goals, "misses": misses}
     return out
 
 
-def _goals(name: str, feasible: list[dict]) -> dict:
-    """TSGP against RR on the feasible cases (fractions; ``None`` without such cases)."""
+def _within(a: dict, b: dict) -> bool:
+    """Whether run ``a`` completed with a max error at most ``b``'s + 0.1 mm (any, where
+    ``b`` did not complete)."""
+    return a["completed"] and _finite(a["max_error"]) and (
+        not (b["completed"] and _finite(b["max_error"])) or a["max_error"] <= b["max_error"] + 1e-4)
+
+
+def _tsgp_checks(name: str, record: dict) -> dict[str, bool | None]:
+    """Per goal, whether TSGP meets it against RR on the feasible case ``record`` (``None``
+    where the goal does not apply: the index where RR tracks, on a case RR does not track)."""
+    t, rr = record["controllers"]["tsgp"], record["controllers"]["rr"]
+    index = _better_index(record, "tsgp", "rr")
+    checks: dict[str, bool | None] = {
+        "tsgp_completed": t["completed"],
+        "tsgp_error_within_rr_plus_0.1mm": _within(t, rr),
+        "tsgp_error_below_1mm": t["completed"] and _finite(t["max_error"])
+        and t["max_error"] < 1e-3,
+        "tsgp_index_at_least_rr": index,
+        # the index where RR's is one of the path (RR within FEASIBLE_ERROR)
+        "tsgp_index_at_least_rr_where_rr_tracks": index if _tracks(rr) else None}
+    if name == "obstacle":
+        checks["tsgp_positive_clearance"] = _finite(t["min_distance"]) and t["min_distance"] > 0
+    return checks
+
+
+def _goals(name: str, feasible: list[dict]) -> tuple[dict, dict]:
+    """TSGP against RR on the feasible cases: the fractions meeting each goal and, per goal,
+    the cases that miss it (their numbers; empty dicts without such cases)."""
     if not feasible or "tsgp" not in feasible[0]["controllers"] \
             or "rr" not in feasible[0]["controllers"]:
-        return {}
-    n = len(feasible)
-    t = [r["controllers"]["tsgp"] for r in feasible]
-    rr = [r["controllers"]["rr"] for r in feasible]
-
-    def within(a, b):
-        return a["completed"] and _finite(a["max_error"]) and (
-            not (b["completed"] and _finite(b["max_error"]))
-            or a["max_error"] <= b["max_error"] + 1e-4)
-
-    goals = {
-        "tsgp_completed": sum(x["completed"] for x in t) / n,
-        "tsgp_error_within_rr_plus_0.1mm": sum(within(a, b) for a, b in zip(t, rr,
-                                                                              strict=True)) / n,
-        "tsgp_error_below_1mm": sum(x["completed"] and _finite(x["max_error"])
-                                    and x["max_error"] < 1e-3 for x in t) / n,
-        "tsgp_index_at_least_rr": sum(_better_index(r, "tsgp", "rr") for r in feasible) / n,
-    }
-    tracked = [r for r in feasible if _tracks(r["controllers"]["rr"])]
-    if tracked:  # the same, where RR's index is one of the path (RR within FEASIBLE_ERROR)
-        goals["tsgp_index_at_least_rr_where_rr_tracks"] = sum(
-            _better_index(r, "tsgp", "rr") for r in tracked) / len(tracked)
-    if name == "obstacle":
-        goals["tsgp_positive_clearance"] = sum(
-            _finite(x["min_distance"]) and x["min_distance"] > 0 for x in t) / n
+        return {}, {}
+    checks = [(r["case"], _tsgp_checks(name, r)) for r in feasible]
+    goals: dict = {}
+    misses: dict = {}
+    for key in checks[0][1]:
+        applies = [(case, c[key]) for case, c in checks if c[key] is not None]
+        if applies:
+            goals[key] = sum(bool(ok) for _, ok in applies) / len(applies)
+            misses[key] = [case for case, ok in applies if not ok]
     if "qp-barrier" in feasible[0]["controllers"]:
         clear = [r for r in feasible if any(
             _tracks(c) and _finite(c["min_distance"]) and c["min_distance"] > 0
@@ -293,7 +305,7 @@ def _goals(name: str, feasible: list[dict]) -> dict:
         goals["qp_barrier_never_inside"] = float(all(
             not (x["completed"] and _finite(x["min_distance"]) and x["min_distance"] < 0)
             for r in feasible for x in [r["controllers"]["qp-barrier"]]))
-    return goals
+    return goals, misses
 
 
 def _pool_map(fn, cases: list, workers: int, quiet: bool, desc: str) -> list:
@@ -343,4 +355,9 @@ def table(result: dict) -> str:
         if s["goals"]:
             lines.append("TSGP on feasible cases: " + ", ".join(
                 f"{k.removeprefix('tsgp_')} {100 * v:.0f} %" for k, v in s["goals"].items()))
+        missed = {k: v for k, v in s.get("misses", {}).items() if v}
+        if missed:
+            lines.append("cases TSGP misses (draw(scenario, tier, seed, case) rebuilds one): "
+                         + "; ".join(f"{k.removeprefix('tsgp_')} {', '.join(map(str, v))}"
+                                     for k, v in missed.items()))
     return "\n".join(lines)
