@@ -65,6 +65,21 @@ def test_compare_writes_json_figure_and_recording(tmp_path, capsys):
         assert vals[-1] == pytest.approx(data[name]["final_position_error"], rel=1e-12)
 
 
+def test_compare_runs_a_bench_scenarios_case(tmp_path):
+    """``--case`` reruns a case of ``ctrqp bench scenarios`` with the same numbers."""
+    from ctrqp.bench.scenarios import bench_scenarios
+
+    record = bench_scenarios(samples=1, workers=1, quiet=True, scenarios=("load",))
+    out = tmp_path / "case.json"
+    assert main(["compare", "--case", "load:mild:0:0", "--controllers", "rr,tsgp", "--json",
+                 str(out), "--quiet"]) == 0
+    data = json.loads(out.read_text())
+    for name in ("rr", "tsgp"):
+        bench = record["records"][0]["controllers"][name]
+        assert data[name]["max_position_error"] == bench["max_error"]
+        assert data[name]["mean_index"] == bench["mean_index"]
+
+
 def test_compare_prints_a_table(capsys):
     assert main(["compare", str(TASKS / "load.toml"), "--controllers", "rr,tsgp",
                  "--progress"]) == 0
@@ -236,6 +251,11 @@ def test_user_errors_are_one_line_before_any_work(tmp_path, capsys):
         (["info", "--gamma", "0.05", "0.05"], "--gamma", "3 values"),
         (["run", str(TASKS / "workspace.toml")], "map spec", "ctrqp map"),
         (["map", square], "task file", "ctrqp run"),
+        (["compare"], "task file or --case"),
+        (["compare", square, "--case", "square:mild:0:0"], "one of them"),
+        (["run", "--case", "obstacle:mild:1"], "SCENARIO:TIER:SEED:N", "square, obstacle"),
+        (["compare", "--case", "load:wild:0:0"], "TIER one of mild, broad"),
+        (["compare", "--case", "load:mild:x:0"], "SEED and N must be integers"),
     ]
     for argv, *texts in cases:
         _one_line_usage_error([*argv, "--quiet"] if argv[0] != "frob" else argv, capsys,

@@ -26,7 +26,8 @@ scenario (:data:`PAPER_METRIC`) decides who *wins* a case. The goal fractions co
 with RR on the feasible cases; ``index_at_least_rr_where_rr_tracks`` restricts the index
 comparison to the cases where RR itself stays within :data:`FEASIBLE_ERROR` (elsewhere RR's
 index is that of configurations off the path); the summary lists, per goal, the cases TSGP
-misses (their numbers: :func:`draw` rebuilds one). Cases are drawn from
+misses (their numbers: :func:`draw` rebuilds one, ``ctrqp compare --case
+SCENARIO:TIER:SEED:N`` reruns it with figures and recordings). Cases are drawn from
 ``numpy.random.default_rng((seed, scenario, case))``, so the benchmark is deterministic for a
 seed, whatever the number of worker processes.
 """
@@ -161,7 +162,8 @@ def draw(name: str, tier: str, seed: int, case: int) -> tuple[Scenario, int]:
     for draws in range(1, 1001):
         scn = perturbed(base, rng, tier)
         if scn is not None:
-            return scn, draws
+            where = f"{scn.source}, bench scenarios case {case} ({tier}, seed {seed})"
+            return dataclasses.replace(scn, source=where), draws
     raise CtrqpError(f"no valid {tier} case of {name} in 1000 draws")
 
 
@@ -357,7 +359,8 @@ def table(result: dict) -> str:
                 f"{k.removeprefix('tsgp_')} {100 * v:.0f} %" for k, v in s["goals"].items()))
         missed = {k: v for k, v in s.get("misses", {}).items() if v}
         if missed:
-            lines.append("cases TSGP misses (draw(scenario, tier, seed, case) rebuilds one): "
+            lines.append(f"cases TSGP misses (`ctrqp compare --case {name}:{result['tier']}:"
+                         f"{result['seed']}:N` reruns one): "
                          + "; ".join(f"{k.removeprefix('tsgp_')} {', '.join(map(str, v))}"
                                      for k, v in missed.items()))
     return "\n".join(lines)

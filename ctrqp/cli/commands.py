@@ -108,12 +108,32 @@ def _check_outputs(args) -> None:
     check_output(args.json, "--json", ("json",))
 
 
+def _bench_case(spec: str):
+    """The scenario of ``--case SCENARIO:TIER:SEED:N`` (:func:`ctrqp.bench.scenarios.draw`)."""
+    from ctrqp.bench.scenarios import SCENARIOS, TIERS, draw
+
+    parts = spec.split(":")
+    if len(parts) != 4 or parts[0] not in SCENARIOS or parts[1] not in TIERS:
+        raise UsageError(f"--case must be SCENARIO:TIER:SEED:N with SCENARIO one of "
+                         f"{', '.join(SCENARIOS)} and TIER one of {', '.join(TIERS)}, got "
+                         f"{spec!r}")
+    try:
+        seed, case = int(parts[2]), int(parts[3])
+    except ValueError:
+        raise UsageError(f"--case: SEED and N must be integers, got {spec!r}") from None
+    if case < 0:
+        raise UsageError(f"--case: N must be >= 0, got {case}")
+    return draw(parts[0], parts[1], seed, case)[0]
+
+
 def _load(args):
     from ctrqp.scenario import load_scenario
 
+    if (args.file is None) == (args.case is None):
+        raise UsageError("give a task file or --case SCENARIO:TIER:SEED:N (one of them)")
     _check_outputs(args)
     announce_compile()  # reading the file solves shapes (reach, starts inside obstacles)
-    scn = load_scenario(args.file)
+    scn = _bench_case(args.case) if args.case else load_scenario(args.file)
     warm_up()
     return scn
 

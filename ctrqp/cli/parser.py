@@ -72,7 +72,11 @@ def _info(sub) -> None:
 
 
 def _outputs(sp, json_help: str) -> None:
-    sp.add_argument("file", help="task file (TOML), e.g. tasks/square.toml")
+    sp.add_argument("file", nargs="?", default=None,
+                    help="task file (TOML), e.g. tasks/square.toml")
+    sp.add_argument("--case", metavar="SCENARIO:TIER:SEED:N", default=None,
+                    help="instead of a file, case N of `ctrqp bench scenarios` (e.g. "
+                         "obstacle:mild:1:7, as its table lists the cases TSGP misses)")
     sp.add_argument("--rrd", metavar="PATH", help="write a rerun recording (.rrd)")
     sp.add_argument("--plot", metavar="PATH", help="write a figure (.png, .pdf, .svg, ...)")
     sp.add_argument("--json", metavar="PATH", help=json_help)
