@@ -85,7 +85,8 @@ def _outputs(sp, json_help: str) -> None:
 
 def _simulations(sub) -> None:
     run = sub.add_parser("run", help="simulate one controller on a task file",
-                         description="Simulate one controller on a task file; print its "
+                         description="Simulate one controller on a task file (or a case "
+                                     "of `ctrqp bench scenarios`, --case); print its "
                                      "metrics, optionally write JSON, a figure, a recording.")
     _outputs(run, "write the recorded run (arrays and metrics) as JSON")
     run.add_argument("--controller", default=None, metavar="NAME",
@@ -94,7 +95,8 @@ def _simulations(sub) -> None:
     run.set_defaults(func=commands.cmd_run)
 
     cmp_ = sub.add_parser("compare", help="run every controller of a task file and compare",
-                          description="Run the controllers of a task file on the same "
+                          description="Run the controllers of a task file (or of a case "
+                                      "of `ctrqp bench scenarios`, --case) on the same "
                                       "trajectory and print one table.")
     _outputs(cmp_, "write {controller: metrics} as JSON")
     cmp_.add_argument("--controllers", metavar="LIST", default=None,
