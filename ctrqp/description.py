@@ -303,9 +303,9 @@ class RobotDescription:
                 f"alpha and gamma need {self.n} entries each, got {alpha.shape} and {gamma.shape}")
         if not (np.isfinite(alpha).all() and np.isfinite(gamma).all()):
             raise ConfigurationError(f"alpha and gamma must be finite, got {alpha}, {gamma}")
-        if np.any(gamma < 0.0) or gamma[-1] <= 0.0:
-            raise ConfigurationError(
-                f"exposed lengths must be >= 0 (the outermost > 0), got {gamma}")
+        if np.any(gamma < 0.0) or gamma[-1] <= 0.0 or np.any(gamma > self.lengths):
+            raise ConfigurationError(f"exposed lengths must be >= 0 (the outermost > 0) and "
+                                     f"at most the tube lengths {self.lengths}, got {gamma}")
         if strict:
             _check_box(gamma, *self.gamma_bounds, "the joint space")
         ends = np.cumsum(gamma[::-1])[::-1]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import math
 import re
+import warnings
 
 import numpy as np
 import pytest
@@ -246,9 +247,12 @@ def test_q_from_rejects_bad_inputs(robot):
         robot.q_from([0.0, 0.0, 0.0], [0.03, -0.01, 0.08])
     with pytest.raises(ConfigurationError):
         robot.q_from([0.0, 0.0, 0.0], [0.03, 0.04, 0.0])
-    # exposed lengths longer than the tubes give beta > 0
-    with pytest.raises(ConfigurationError, match="beta_3"):
-        robot.q_from([0.0, 0.0, 0.0], [0.01, 0.01, 0.16])
+    # exposed lengths longer than the tubes (l_3 = 0.15 m), however long: named, no overflow
+    for g3 in (0.16, 1e308):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            with pytest.raises(ConfigurationError, match="at most the tube lengths"):
+                robot.q_from([0.0, 0.0, 0.0], [0.01, 0.01, g3])
 
 
 def test_solve_rejects_bad_wrench(robot):
