@@ -188,13 +188,16 @@ def _split_path(path: np.ndarray, table: np.ndarray, q: np.ndarray):
     positions = path[:, 10:13].copy()
     theta = path[:, 13:12 + n].copy()
     torsion = path[:, 12 + n:12 + 2 * n].copy()
+    ends = np.empty(n)
+    for i in range(n):
+        ends[i] = q[2 * i + 1] + table[i, 4] + 1e-15
     moment = np.empty((N, 3))
     for k in range(N):
         moment[k, 0] = path[k, 12 + 2 * n]
         moment[k, 1] = path[k, 13 + 2 * n]
         m_z = 0.0
         for i in range(n):
-            present = 1.0 if s[k] <= q[2 * i + 1] + table[i, 4] + 1e-15 else 0.0
+            present = 1.0 if s[k] <= ends[i] else 0.0
             m_z += present * table[i, 1] * torsion[k, i]
         moment[k, 2] = m_z
     return s, rotations, positions, theta, torsion, moment
