@@ -37,10 +37,44 @@ def test_scenarios_one_case_each(tmp_path, capsys):
         for goal, fraction in summary["goals"].items():  # a case misses a goal or meets it
             if goal in summary["misses"]:
                 assert summary["misses"][goal] == ([] if fraction == 1.0 else [0])
+        record = next(r for r in result["records"] if r["scenario"] == name)
+        for c, row in summary["controllers"].items():  # one case: its run's peaks
+            run = record["controllers"][c]
+            assert run["peak_rotation_speed"] >= 0.0 and run["peak_translation_speed"] >= 0.0
+            assert row["peak_rotation_speed_median"] == row["peak_rotation_speed_max"] \
+                == run["peak_rotation_speed"]
+            assert row["fastest_case"] == 0
+            assert row["peak_translation_speed_max"] == run["peak_translation_speed"]
+    text = scenarios.table(result)
+    assert "peak w" in text and "TSGP's fastest joint rotation on feasible cases" in text
     again = scenarios.bench_scenarios(samples=1, workers=1, quiet=True,
                                       scenarios=("square",))
     first = next(r for r in result["records"] if r["scenario"] == "square")
     assert again["records"][0]["q0"] == first["q0"]  # deterministic for a seed
+
+
+def test_summary_peak_speeds_over_cases():
+    """Median and largest peak rotation speed, the case of the largest, the largest peak
+    translation speed; runs that recorded no step (None) are left out."""
+    def run(rot, tra):
+        return {"completed": True, "error": None, "joint_space_stop": False,
+                "guard_events": 0, "max_error": 1e-5, "final_error": 1e-6, "mean_index": 1.0,
+                "min_index": 1.0, "min_distance": None, "peak_rotation_speed": rot,
+                "peak_translation_speed": tra}
+
+    peaks = [(0.3, 1e-3), (2.0, 4e-4), (None, None), (0.1, 2e-3)]
+    records = [{"scenario": "square", "case": k,
+                "controllers": {"tsgp": run(*p), "rr": run(0.5, 1e-3)}}
+               for k, p in enumerate(peaks)]
+    records[1]["controllers"]["tsgp"]["max_error"] = 0.1  # case 1: nobody tracks it
+    records[1]["controllers"]["rr"]["max_error"] = 0.1
+    summary = scenarios.summarise(records)["square"]
+    row = summary["controllers"]["tsgp"]
+    assert row["peak_rotation_speed_median"] == 0.3
+    assert row["peak_rotation_speed_max"] == 2.0 and row["fastest_case"] == 1
+    assert row["peak_translation_speed_max"] == 2e-3
+    assert summary["feasible"] == 3
+    assert summary["tsgp_fastest_feasible"] == {"peak_rotation_speed": 0.3, "case": 0}
 
 
 def test_qp_backends_on_hard_problems():

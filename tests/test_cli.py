@@ -78,6 +78,7 @@ def test_compare_runs_a_bench_scenarios_case(tmp_path):
         bench = record["records"][0]["controllers"][name]
         assert data[name]["max_position_error"] == bench["max_error"]
         assert data[name]["mean_index"] == bench["mean_index"]
+        assert data[name]["peak_rotation_speed"] == bench["peak_rotation_speed"]
 
 
 def test_compare_prints_a_table(capsys):

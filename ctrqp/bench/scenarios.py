@@ -183,6 +183,8 @@ def _case(args) -> dict:
             "guard_events": m["guard_events"], "max_error": m["max_position_error"],
             "final_error": m["final_position_error"], "mean_index": m["mean_index"],
             "min_index": m["min_index"], "min_distance": m["min_obstacle_distance"],
+            "peak_rotation_speed": m["peak_rotation_speed"],
+            "peak_translation_speed": m["peak_translation_speed"],
             "seconds": time.perf_counter() - t0}
     return record
 
@@ -223,6 +225,20 @@ def _median(values) -> float | None:
     return float(np.median(vals)) if vals else None
 
 
+def _speeds(records: list[dict], controller: str) -> dict:
+    """The median and the largest of the runs' peak joint rotation speeds (rad/s), the case
+    of the largest, and the largest peak translation speed (m/s) of ``controller``."""
+    runs = [(r["controllers"][controller], r["case"]) for r in records]
+    rot = [(run.get("peak_rotation_speed"), case) for run, case in runs
+           if _finite(run.get("peak_rotation_speed"))]
+    tra = [run.get("peak_translation_speed") for run, _ in runs
+           if _finite(run.get("peak_translation_speed"))]
+    fastest = max(rot, default=(None, None))
+    return {"peak_rotation_speed_median": _median(v for v, _ in rot),
+            "peak_rotation_speed_max": fastest[0], "fastest_case": fastest[1],
+            "peak_translation_speed_max": max(tra, default=None)}
+
+
 def summarise(records: list[dict]) -> dict:
     """Per scenario and controller: the counts and statistics of the module notes, and the
     goal fractions of TSGP against RR (on feasible cases)."""
@@ -251,10 +267,14 @@ def summarise(records: list[dict]) -> dict:
                 "positive_clearance": sum(_finite(r["min_distance"]) and r["min_distance"] > 0
                                           for r in runs),
                 "wins": sum(_winner(r) == c for r in feasible),
+                **_speeds(recs, c),
             }
         goals, misses = _goals(name, feasible)
+        fastest = _speeds(feasible, "tsgp") if "tsgp" in rows else {}
         out[name] = {"cases": len(recs), "feasible": len(feasible),
-                     "controllers": rows, "goals": goals, "misses": misses}
+                     "controllers": rows, "goals": goals, "misses": misses,
+                     "tsgp_fastest_feasible": {"peak_rotation_speed": fastest.get(
+                         "peak_rotation_speed_max"), "case": fastest.get("fastest_case")}}
     return out
 
 
@@ -336,16 +356,24 @@ def _mm(x) -> str:
     return "-" if not _finite(x) else f"{x * 1e3:.3f}"
 
 
+def _peaks(row: dict) -> str:
+    """``median / max`` of a controller's peak joint rotation speeds (rad/s)."""
+    med, top = row["peak_rotation_speed_median"], row["peak_rotation_speed_max"]
+    return "-" if not _finite(med) else f"{med:.3f}/{top:.3f}"
+
+
 def table(result: dict) -> str:
     """The per-scenario tables of :func:`bench_scenarios`'s result, with TSGP's goals."""
     lines = [f"ctrqp bench scenarios: tier {result['tier']}, {result['samples']} cases per "
              f"scenario, seed {result['seed']}, wall {result['wall_s']:.0f} s"]
     head = (f"{'controller':<11}{'done':>6}{'js stop':>8}{'guarded':>8}{'max err':>9}"
-            f"{'p95':>9}{'final':>8}{'mean idx':>10}{'min idx':>10}{'clear>0':>8}{'wins':>6}")
+            f"{'p95':>9}{'final':>8}{'mean idx':>10}{'min idx':>10}{'clear>0':>8}{'wins':>6}"
+            f"{'peak w':>14}")
     for name, s in result["summary"].items():
         lines += ["", f"{name}: {s['cases']} cases, {s['feasible']} feasible (some controller "
-                      f"within {FEASIBLE_ERROR * 1e3:.0f} mm); errors in mm, medians", head,
-                  "-" * len(head)]
+                      f"within {FEASIBLE_ERROR * 1e3:.0f} mm); errors in mm, medians; peak w: "
+                      "median / max over the runs of their peak joint rotation speed (rad/s)",
+                  head, "-" * len(head)]
         for c, r in s["controllers"].items():
             idx = "-" if r["mean_index_median"] is None else f"{r['mean_index_median']:.4g}"
             mn = "-" if r["min_index_median"] is None else f"{r['min_index_median']:.4g}"
@@ -353,10 +381,14 @@ def table(result: dict) -> str:
                 f"{c:<11}{r['completed']:>6}{r['joint_space_stops']:>8}"
                 f"{r['runs_with_guard_events']:>8}{_mm(r['max_error_median']):>9}"
                 f"{_mm(r['max_error_p95']):>9}{_mm(r['final_error_median']):>8}{idx:>10}"
-                f"{mn:>10}{r['positive_clearance']:>8}{r['wins']:>6}")
+                f"{mn:>10}{r['positive_clearance']:>8}{r['wins']:>6}{_peaks(r):>14}")
         if s["goals"]:
             lines.append("TSGP on feasible cases: " + ", ".join(
                 f"{k.removeprefix('tsgp_')} {100 * v:.0f} %" for k, v in s["goals"].items()))
+        fast = s.get("tsgp_fastest_feasible", {})
+        if _finite(fast.get("peak_rotation_speed")):
+            lines.append(f"TSGP's fastest joint rotation on feasible cases: "
+                         f"{fast['peak_rotation_speed']:.3g} rad/s (case {fast['case']})")
         missed = {k: v for k, v in s.get("misses", {}).items() if v}
         if missed:
             lines.append(f"cases TSGP misses (`ctrqp compare --case {name}:{result['tier']}:"
