@@ -7,12 +7,13 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import warnings
 
 import numpy as np
 import pytest
 
 from ctrqp import ConvergenceError, Robot, paper_robot
-from ctrqp.errors import UnstableEquilibriumWarning
+from ctrqp.errors import CompressiveLoadWarning, UnstableEquilibriumWarning
 
 try:
     from reference import reference_tip
@@ -520,10 +521,14 @@ def test_several_equilibria_tube_2_rotated_by_pi():
     [0.0, 0.0, 0.0, 0.0, 0.0, 1e2],
 ])
 def test_absurd_wrench_converges_or_raises_convergence_error(wrench):
+    """A solve either converges (warning of a compressive load far beyond the Euler load and
+    of an unstable equilibrium where they apply) or names its residual."""
     robot = paper_robot()
     q = robot.q_from([0.3, 2.0, -1.0], [0.03, 0.04, 0.08])
     try:
-        shape = robot.solve(q, wrench)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            shape = robot.solve(q, wrench)
     except ConvergenceError as err:
         assert not math.isnan(err.residual)
         assert err.residual > 1e-10
@@ -531,6 +536,9 @@ def test_absurd_wrench_converges_or_raises_convergence_error(wrench):
         np.testing.assert_array_equal(err.q, q)
         np.testing.assert_array_equal(err.wrench, wrench)
         return
+    kinds = {type(w.message) for w in caught}
+    assert (CompressiveLoadWarning in kinds) == (wrench[2] < 0.0)
+    assert (UnstableEquilibriumWarning in kinds) == (not shape.stable)
     check_shape_consistency(robot, q, wrench, shape, accurate=False)
 
 
