@@ -122,3 +122,27 @@ def test_barrier_layouts_example(tmp_path):
     fig = example.figure(runs)
     assert [ax.get_title() for ax in fig.axes][:2] == [
         "(A) smallest clearance (below 0: inside)", "(B) largest position error"]
+
+
+def test_velocity_limits_example_bounds_the_joint_speeds():
+    """The example's limits hold on the case where TSGP's plans turn the tubes fastest: the
+    limit-safe TSGP and the QPs honour them over every interval, re-plans included; TSGP and
+    the barrier QP complete it, and the QP with the paper's hard rows completes it or names
+    the rows it cannot meet."""
+    import importlib.util
+
+    path = scenarios.TASKS.parent / "examples" / "velocity_limits.py"
+    spec = importlib.util.spec_from_file_location("velocity_limits", path)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    rows = example.run("obstacle:mild:0:8", 0.5, 0.005)
+    assert [(r["stack"], r["controller"]) for r in rows] == [
+        (stack, c) for stack in ("as drawn", "with limits") for c in ("tsgp", "qp", "qp-barrier")]
+    for r in rows[3:]:
+        m, result = r["metrics"], r["result"]
+        assert m["peak_rotation_speed"] <= 0.5 * (1 + 1e-9)
+        assert m["peak_translation_speed"] <= 0.005 * (1 + 1e-9)
+        if r["controller"] != "qp":
+            assert result.completed and m["max_position_error"] < 5e-3
+        elif not result.completed:
+            assert "NoSolutionFound" in result.error and "velocity_limits" in result.error
