@@ -20,16 +20,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from ctrqp.bench.scenarios import draw
+from ctrqp.bench.cases import case as bench_case
 from ctrqp.scenario.model import Scenario, TaskSpec
 from ctrqp.tasks import VelocityLimits
 
 
 def limited(scn: Scenario, rotation: float, translation: float) -> Scenario:
     """``scn`` with joint velocity limits (rad/s, m/s) in every controller's stack."""
-    spec = TaskSpec("velocity_limits", VelocityLimits,
-                    {"rotation": rotation, "translation": translation}, None,
-                    "velocity_limits", "velocity_limits")
+    spec = TaskSpec(kind="velocity_limits", cls=VelocityLimits,
+                    options={"rotation": rotation, "translation": translation},
+                    controllers=None, key="velocity_limits", name="velocity_limits")
     return dataclasses.replace(scn, tasks=[*scn.tasks, spec])
 
 
@@ -38,8 +38,7 @@ def run(case: str, rotation: float, translation: float,
     """Every controller on ``case`` (``SCENARIO:TIER:SEED:N``; ``qp-barrier`` for cases with
     obstacles) as drawn and with the limits: ``{"stack", "controller", "result", "metrics"}``
     rows."""
-    name, tier, seed, number = case.split(":")
-    scn, _ = draw(name, tier, int(seed), int(number))
+    scn = bench_case(case)
     rows = []
     for label, s in (("as drawn", scn),
                      ("with limits", limited(scn, rotation, translation))):

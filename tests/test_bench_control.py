@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from ctrqp.bench import endurance, qp, scenarios
 from ctrqp.cli import main
@@ -146,3 +147,14 @@ def test_velocity_limits_example_bounds_the_joint_speeds():
             assert result.completed and m["max_position_error"] < 5e-3
         elif not result.completed:
             assert "NoSolutionFound" in result.error and "velocity_limits" in result.error
+
+
+def test_case_spec_draws_the_benchmark_case_or_names_what_is_wrong():
+    from ctrqp.bench.cases import case
+
+    scn = case("load:mild:0:3")
+    np.testing.assert_array_equal(scn.q0, scenarios.draw("load", "mild", 0, 3)[0].q0)
+    for spec, text in (("load:mild:0", "SCENARIO:TIER:SEED:N"), ("lod:mild:0:0", "square, "),
+                       ("load:mild:x:0", "integers"), ("load:mild:0:-1", ">= 0")):
+        with pytest.raises(ValueError, match=text):
+            case(spec)

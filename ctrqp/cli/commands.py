@@ -109,21 +109,13 @@ def _check_outputs(args) -> None:
 
 
 def _bench_case(spec: str):
-    """The scenario of ``--case SCENARIO:TIER:SEED:N`` (:func:`ctrqp.bench.scenarios.draw`)."""
-    from ctrqp.bench.scenarios import SCENARIOS, TIERS, draw
+    """The scenario of ``--case SCENARIO:TIER:SEED:N`` (:func:`ctrqp.bench.cases.case`)."""
+    from ctrqp.bench.cases import case
 
-    parts = spec.split(":")
-    if len(parts) != 4 or parts[0] not in SCENARIOS or parts[1] not in TIERS:
-        raise UsageError(f"--case must be SCENARIO:TIER:SEED:N with SCENARIO one of "
-                         f"{', '.join(SCENARIOS)} and TIER one of {', '.join(TIERS)}, got "
-                         f"{spec!r}")
     try:
-        seed, case = int(parts[2]), int(parts[3])
-    except ValueError:
-        raise UsageError(f"--case: SEED and N must be integers, got {spec!r}") from None
-    if case < 0:
-        raise UsageError(f"--case: N must be >= 0, got {case}")
-    return draw(parts[0], parts[1], seed, case)[0]
+        return case(spec)
+    except ValueError as exc:
+        raise UsageError(f"--case: {exc}") from None
 
 
 def _load(args):
