@@ -454,6 +454,32 @@ def test_warm_start_from_a_neighbour(loaded):
     np.testing.assert_allclose(nearly.tip_position, warm.tip_position, rtol=0, atol=1e-10)
 
 
+def test_warm_unloaded_solves_start_from_the_reduced_problem():
+    """An unloaded warm solve starts from the torsion-reduced problem's solution found by
+    Newton from the neighbour's torsions: on the unloaded, twisted cases of the honest set
+    the chord iterations accept it at once, on the cold solve's equilibrium."""
+    from ctrqp.bench.sets import honest_cases, overlapping
+    from ctrqp.mechanics.stages import reduced_start
+
+    robot = paper_robot()
+    cases = [c for c in honest_cases(robot, 40, 0) if not np.any(c.wrench)]
+    twisted = [c for c in cases if overlapping(robot, c.q)]
+    assert len(twisted) >= 10
+    for c in twisted:
+        prev = robot.solve(c.previous)
+        warm = robot.solve(c.q, guess=prev)
+        assert (warm.method, warm.iterations) == ("chord", 0)
+        assert warm.residual <= 1e-10 and not np.any(warm.y_u0[robot.n:])
+        cold = robot.solve(c.q)
+        if np.allclose(cold.y_u0, warm.y_u0, rtol=0, atol=1e-6):  # the same equilibrium
+            np.testing.assert_allclose(warm.tip_position, cold.tip_position, rtol=0,
+                                       atol=1e-10)
+    straight = next(c.q for c in cases if not overlapping(robot, c.q))  # nothing twists
+    np.testing.assert_array_equal(reduced_start(robot, straight, np.ones(5)), np.zeros(5))
+    far = np.array([1e200, -1e200, 1e200, 0.3, -0.2])  # the reduced integration overflows
+    np.testing.assert_array_equal(reduced_start(robot, twisted[0].q, far), far)
+
+
 def test_cold_solve_is_deterministic():
     robot = paper_robot()
     q = robot.q_from([0.3, 2.0, -1.0], [0.03, 0.04, 0.08])

@@ -75,8 +75,8 @@ def announce_compile() -> None:
 
 def warm_up() -> None:
     """Load (or compile) the numerical core before a progress bar starts or anything is
-    timed. Touches every kernel a closed loop uses: cold and warm-started (chord) solves, J
-    and C with and without the Hessians, at body points."""
+    timed. Touches every kernel a closed loop uses: cold and warm-started (chord) solves,
+    loaded and unloaded, J and C with and without the Hessians, at body points."""
     from ctrqp.robot import paper_robot
 
     robot = paper_robot()
@@ -84,5 +84,6 @@ def warm_up() -> None:
     wrench = [0.0, 0.0, -0.1, 0.0, 0.0, 0.0]
     shape = robot.solve(q, wrench)
     near = q + np.tile([0.01, -2e-4], robot.n)
+    robot.solve(near, guess=robot.solve(q))  # unloaded: the reduced problem's warm start
     robot.kinematics(near, wrench, guess=shape)
     robot.kinematics(near, wrench, guess=shape, hessians=True, points=[0.05])

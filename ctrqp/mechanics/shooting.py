@@ -4,7 +4,10 @@ Strategy, cheapest first; each stage stops as soon as the scaled boundary residu
 see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
 
 0. from a previous :class:`Shape`: chord iterations with its boundary Jacobian and
-   value-only integrations (several times cheaper), while they converge fast;
+   value-only integrations (several times cheaper), while they converge fast; unloaded,
+   from the solution of the problem reduced to torsion by Newton from the previous shape's
+   torsions (:func:`~ctrqp.mechanics.stages.reduced_start`; the chord iterations then
+   usually accept it at once);
 1. damped Newton with the exact residual Jacobian ``B_u`` (first-order jets) and a
    backtracking line search, from ``guess`` (a previous :class:`Shape` or ``y_u0``: the
    warm start follows the equilibrium branch it is given; after stage 0, from its iterate of
@@ -87,6 +90,7 @@ from ctrqp.mechanics.stages import (
     converged,
     initial_guess,
     ramp,
+    reduced_start,
     restart_starts,
     restarts,
     scipy_root,
@@ -101,8 +105,10 @@ def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
     """Stages 0-7 (see the module notes; without ``fallbacks`` only 0-4: the solver as it was
     before stages 5-7) for validated inputs."""
     yu = initial_guess(robot, guess) if start is None else start
-    unloaded_start = yu if guess is not None else cold_start(robot, q)
     loaded = bool(np.any(w != 0.0))
+    if isinstance(guess, Shape) and not loaded:
+        yu = reduced_start(robot, q, yu)
+    unloaded_start = yu if guess is not None else cold_start(robot, q)
     res = stall = None
     method = "chord"
     if isinstance(guess, Shape):

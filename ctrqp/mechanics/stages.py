@@ -21,7 +21,7 @@ from ctrqp.mechanics.shape import Shape
 __all__ = ["CHORD_ITER", "JUMP_ITERATIONS", "MAX_ITER", "RESTART_TORSION", "STABLE_INCREMENT",
            "STEP_ITER", "TOLERANCE", "Search", "build", "check_wrench", "chord", "cold_start",
            "continuation", "converged", "equilibrium_guess", "initial_guess", "newton", "ramp",
-           "restart_starts", "restarts", "scipy_root", "unknown_scale"]
+           "reduced_start", "restart_starts", "restarts", "scipy_root", "unknown_scale"]
 
 TOLERANCE = 1e-10
 """Convergence threshold on the max-norm of the scaled boundary residual (1/m)."""
@@ -66,6 +66,25 @@ def cold_start(robot, q) -> np.ndarray:
     reduced to torsion (:func:`ctrqp.mechanics.torsion.start`; zero where nothing twists or the
     reduced Newton fails)."""
     return torsion.start(robot.tube_table, q, robot.max_step, TOLERANCE, MAX_ITER, 20)
+
+
+def reduced_start(robot, q, yu) -> np.ndarray:
+    """``y_u(0)`` from which a warm unloaded solve starts its chord iterations: the solution
+    of the problem reduced to torsion (:func:`ctrqp.mechanics.torsion.predict`, which is the
+    full problem's to round-off) by Newton from the torsions of ``yu``, the neighbour's
+    (zero where nothing twists); ``yu`` where that Newton does not converge. On the unloaded
+    half of the honest benchmark set the chord iterations then accept at once (one value-only
+    integration), and the warm solve takes about half the time of chord iterations from
+    ``yu`` (four in the median)."""
+    tp, n = robot.tube_table, robot.n
+    if not torsion.twisted(core.layout(tp, q)[3]):
+        return np.zeros(n + 2)
+    try:
+        uz, ok, *_ = torsion.predict(tp, q, yu[:n].copy(), robot.max_step, TOLERANCE,
+                                     STEP_ITER, 8)
+    except np.linalg.LinAlgError:  # a singular reduced Jacobian in numba's LAPACK call
+        return yu
+    return np.concatenate((uz, np.zeros(2))) if ok else yu
 
 
 def newton(robot, q, w, yu, max_iter=MAX_ITER, max_halvings=20):
