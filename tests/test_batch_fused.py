@@ -203,14 +203,18 @@ def test_jacobian_maps_take_unloaded_rows_without_the_full_model(robot, qs):
             assert all(abs(out[k][i] - v) <= 1e-8 * v for k, v in values.items())
 
 
-@pytest.mark.parametrize("wrench", [None, [0.02, -0.03, 0.05, 0.0, 0.0, 0.0],
-                                    [0.02, -0.03, 0.05, 1e-3, 0.0, 0.0]],
-                         ids=["unloaded", "force", "force+moment"])
-def test_warm_rows_are_the_row_by_row_warm_starts_bit_for_bit(robot, wrench):
+@pytest.mark.parametrize(("wrench", "gamma"), [
+    (None, (0.06, 0.05, 0.04)), (None, (0.03, 0.04, 0.08)),
+    ([0.02, -0.03, 0.05, 0.0, 0.0, 0.0], (0.06, 0.05, 0.04)),
+    ([0.02, -0.03, 0.05, 1e-3, 0.0, 0.0], (0.06, 0.05, 0.04))],
+    ids=["unloaded", "unloaded-twisted", "force", "force+moment"])
+def test_warm_rows_are_the_row_by_row_warm_starts_bit_for_bit(robot, wrench, gamma):
+    """(The unloaded rows of the twisted grid start from the reduced problem's solution.)"""
     from ctrqp.batch.kernel import _solve, evaluate_chunk
 
-    grid = cb.Grid(robot, (np.linspace(-3.0, 3.0, 24), np.array([0.06]), np.array([2.0]),
-                           np.array([0.05]), np.linspace(-1.0, 1.0, 2), np.array([0.04])))
+    g1, g2, g3 = (np.array([g]) for g in gamma)
+    grid = cb.Grid(robot, (np.linspace(-3.0, 3.0, 24), g1, np.array([2.0]), g2,
+                           np.linspace(-1.0, 1.0, 2), g3))
     block = grid.block(0, grid.size)
     ws = np.broadcast_to(np.zeros(6) if wrench is None else np.asarray(wrench), (48, 6))
     out = evaluate_chunk(robot, block.qs, ws, ("tip",), chain_starts=block.chain_starts,

@@ -19,9 +19,10 @@ from ctrqp.mechanics import core, torsion
 from ctrqp.mechanics.shape import Shape
 
 __all__ = ["CHORD_ITER", "JUMP_ITERATIONS", "MAX_ITER", "RESTART_TORSION", "STABLE_INCREMENT",
-           "STEP_ITER", "TOLERANCE", "Search", "build", "check_wrench", "chord", "cold_start",
-           "continuation", "converged", "equilibrium_guess", "initial_guess", "newton", "ramp",
-           "reduced_start", "restart_starts", "restarts", "scipy_root", "unknown_scale"]
+           "STEP_ITER", "TOLERANCE", "WARM_HALVINGS", "Search", "build", "check_wrench", "chord",
+           "cold_start", "continuation", "converged", "equilibrium_guess", "initial_guess",
+           "newton", "ramp", "reduced_start", "restart_starts", "restarts", "scipy_root",
+           "unknown_scale"]
 
 TOLERANCE = 1e-10
 """Convergence threshold on the max-norm of the scaled boundary residual (1/m)."""
@@ -68,23 +69,21 @@ def cold_start(robot, q) -> np.ndarray:
     return torsion.start(robot.tube_table, q, robot.max_step, TOLERANCE, MAX_ITER, 20)
 
 
+WARM_HALVINGS = 8
+"""Line-search halvings of the reduced Newton of :func:`reduced_start` (up to
+:data:`STEP_ITER` iterations)."""
+
+
 def reduced_start(robot, q, yu) -> np.ndarray:
     """``y_u(0)`` from which a warm unloaded solve starts its chord iterations: the solution
-    of the problem reduced to torsion (:func:`ctrqp.mechanics.torsion.predict`, which is the
-    full problem's to round-off) by Newton from the torsions of ``yu``, the neighbour's
-    (zero where nothing twists); ``yu`` where that Newton does not converge. On the unloaded
-    half of the honest benchmark set the chord iterations then accept at once (one value-only
+    of the problem reduced to torsion (the full problem's to round-off) by Newton from the
+    torsions of ``yu``, the neighbour's (:func:`ctrqp.mechanics.torsion.warm_start`; zero
+    where nothing twists, ``yu`` where that Newton does not converge). On the unloaded half
+    of the honest benchmark set the chord iterations then accept at once (one value-only
     integration), and the warm solve takes about half the time of chord iterations from
     ``yu`` (four in the median)."""
-    tp, n = robot.tube_table, robot.n
-    if not torsion.twisted(core.layout(tp, q)[3]):
-        return np.zeros(n + 2)
-    try:
-        uz, ok, *_ = torsion.predict(tp, q, yu[:n].copy(), robot.max_step, TOLERANCE,
-                                     STEP_ITER, 8)
-    except np.linalg.LinAlgError:  # a singular reduced Jacobian in numba's LAPACK call
-        return yu
-    return np.concatenate((uz, np.zeros(2))) if ok else yu
+    return torsion.warm_start(robot.tube_table, q, yu, robot.max_step, TOLERANCE,
+                              STEP_ITER, WARM_HALVINGS)
 
 
 def newton(robot, q, w, yu, max_iter=MAX_ITER, max_halvings=20):

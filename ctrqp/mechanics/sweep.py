@@ -5,7 +5,8 @@ arguments, so the same bits), where its first stages find a stable equilibrium:
 * cold and unloaded (:func:`cold_shapes`): damped Newton from the solution of the problem
   reduced to torsion (:func:`ctrqp.mechanics.torsion.start`);
 * warm from the previous row (:func:`warm_shapes`): chord iterations with the previous
-  row's ``B_u``, then Newton from its ``y_u(0)`` (``solve_shape(..., guess=previous)``),
+  row's ``B_u`` (unloaded, from the reduced problem's solution near its ``y_u(0)``), then
+  Newton from its ``y_u(0)`` (``solve_shape(..., guess=previous)``),
   each row the guess of the next;
 
 then the Jacobi test of the equilibrium (:func:`~ctrqp.mechanics.conjugate.jacobi_count`, from
@@ -27,7 +28,14 @@ from ctrqp.mechanics import core, torsion
 from ctrqp.mechanics.conjugate import MAX_PHASE_STEP, jacobi_count, jacobi_count_at
 from ctrqp.mechanics.shape import Shape
 from ctrqp.mechanics.stability import stability_of
-from ctrqp.mechanics.stages import CHORD_ITER, MAX_ITER, TOLERANCE, build
+from ctrqp.mechanics.stages import (
+    CHORD_ITER,
+    MAX_ITER,
+    STEP_ITER,
+    TOLERANCE,
+    WARM_HALVINGS,
+    build,
+)
 from ctrqp.mechanics.state import state_size
 
 __all__ = ["cold_rows", "cold_shapes", "warm_rows", "warm_shapes"]
@@ -128,12 +136,16 @@ def cold_rows(tp, qs, todo, max_step, tol, max_iter, max_phase_step, first):
 
 @njit(cache=True)
 def _warm(tp, q, w, yu, B, max_step, tol, chord_iter, max_iter):
-    """Chord iterations from ``(yu, B)``, else Newton from their best iterate (from ``yu``
+    """Chord iterations from ``(yu, B)`` (unloaded, from the reduced problem's solution
+    :func:`~ctrqp.mechanics.torsion.warm_start` near ``yu``, as
+    :func:`~ctrqp.mechanics.stages.reduced_start`), else Newton from their best iterate (from ``yu``
     where ``B`` is singular): ``(method code or -1,
     y_u(0), residual, iterations, matrix kept, path, evaluations, Jacobi fields at the nodes
     (Newton; none after chord iterations))``."""
     NS = state_size(tp.shape[0])
     none = np.zeros((0, NS, tp.shape[0] + 3))
+    if not np.any(w != 0.0):  # as solve_shape: from the reduced problem's solution
+        yu = torsion.warm_start(tp, q, yu, max_step, tol, STEP_ITER, WARM_HALVINGS)
     start = yu
     try:
         yc, rc, itc, pc, evc, ok = core.chord(tp, q, w, yu, B, max_step, tol, chord_iter)

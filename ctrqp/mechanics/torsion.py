@@ -39,7 +39,7 @@ from ctrqp.mechanics.jets import FASTMATH
 from ctrqp.mechanics.state import segment_stiffness
 
 __all__ = ["SWEEP", "SWEEP_HALVINGS", "SWEEP_ITER", "VALUES_BELOW", "integrate", "predict",
-           "residual", "solve", "start", "twisted"]
+           "residual", "solve", "start", "twisted", "warm_start"]
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -343,3 +343,24 @@ def start(tp, q, max_step, tol, max_iter, max_halvings):
     if ok:
         yu[:tp.shape[0]] = uz
     return yu
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def warm_start(tp, q, yu, max_step, tol, max_iter, max_halvings):
+    """The start ``y_u(0)`` of a warm unloaded solve from its neighbour's ``yu``: zero where
+    the configuration has no twist (:func:`twisted`), else ``[u_z(0), 0, 0]`` from
+    :func:`predict` started at the torsions ``yu[:n]`` (it follows the neighbour's branch);
+    ``yu`` where that Newton does not converge."""
+    n = tp.shape[0]
+    out = np.zeros(n + 2)
+    if not twisted(core.layout(tp, q)[3]):
+        return out
+    try:
+        uz, ok, _, _, _, _ = predict(tp, q, yu[:n].copy(), max_step, tol, max_iter,
+                                     max_halvings)
+    except Exception:  # a singular B in numba's LAPACK call
+        return yu.copy()
+    if not ok:
+        return yu.copy()
+    out[:n] = uz
+    return out
