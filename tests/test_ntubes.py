@@ -150,6 +150,9 @@ def test_benchmarks(name, tmp_path):
                  "--json", str(out)]) == 0
     fk = json.loads(out.read_text())
     assert fk["preset"] == name and fk["ctrqp"]["tip_error_m"]["max"] < 1e-8
+    warm = fk["ctrqp"]["warm_ms"]  # the halves' times are the warm solves' of each half
+    halves = [fk["ctrqp"][k]["max"] for k in ("warm_unloaded_ms", "warm_loaded_ms")]
+    assert max(halves) == warm["max"] and min(halves) <= warm["median"] <= max(halves)
     legacy = bench.fk(samples=2, quiet=True, preset=name, legacy=True)
     assert legacy["set"] == "legacy" and legacy["ctrqp"]["tip_error_m"]["max"] < 1e-8
     hs = bench.hessian(samples=2, subset=1, workers=1, quiet=True, preset=name)

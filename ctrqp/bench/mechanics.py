@@ -81,6 +81,11 @@ FK_KEYS = [("cold_ms", "cold solve (ms)"), ("warm_ms", "warm solve (ms)"),
            ("warm_iterations", "iterations, warm"),
            ("tip_error_m", "tip error vs DOP853 (m)")]
 
+FK_HALVES = [("warm_unloaded_ms", "warm solve, unloaded (ms)"),
+             ("warm_loaded_ms", "warm solve, loaded (ms)")]
+"""The warm solve's times over the unloaded and the loaded configurations apart (their
+solves differ: see :func:`ctrqp.mechanics.stages.reduced_start`)."""
+
 
 def fk(samples: int = 100, seed: int = 0, json_path: str | None = None, quiet: bool = False,
        workers: int = 1, *, legacy: bool = False, baseline: str | None = None,
@@ -97,14 +102,19 @@ def fk(samples: int = 100, seed: int = 0, json_path: str | None = None, quiet: b
     steps = {pkg.__name__: robot_of(pkg, preset).max_step for pkg in codes(baseline)}
     result = {"samples": samples, "seed": seed, "preset": preset, "max_step": steps,
               "set": "legacy" if legacy else "honest", **sets.fractions(cases)}
+    loaded = np.array([bool(np.any(c.wrench)) for c in cases])
+    halves = loaded.any() and not loaded.all()
     for j, name in enumerate(names):
         cols = [np.array(c, dtype=float) for c in zip(*[r[j] for r in rows], strict=True)]
         cols[:3] = [c * 1e3 for c in cols[:3]]
         result[name] = {key: stats(c) for (key, _), c in zip(FK_KEYS, cols, strict=True)}
+        if halves:
+            result[name]["warm_unloaded_ms"] = stats(cols[1][~loaded])
+            result[name]["warm_loaded_ms"] = stats(cols[1][loaded])
     lines = [f"ctrqp bench fk ({result['set']} set, {preset} robot): {sets.describe(cases)} "
              f"(seed {seed}), "
              f"single thread, {_grids(steps)}",
-             *_side_by_side(result, FK_KEYS, names)]
+             *_side_by_side(result, FK_KEYS + (FK_HALVES if halves else []), names)]
     return emit(result, lines, json_path, quiet)
 
 
