@@ -465,6 +465,7 @@ def test_warm_unloaded_solves_start_from_the_reduced_problem():
     cases = [c for c in honest_cases(robot, 40, 0) if not np.any(c.wrench)]
     twisted = [c for c in cases if overlapping(robot, c.q)]
     assert len(twisted) >= 10
+    same = 0
     for c in twisted:
         prev = robot.solve(c.previous)
         warm = robot.solve(c.q, guess=prev)
@@ -474,6 +475,8 @@ def test_warm_unloaded_solves_start_from_the_reduced_problem():
         if np.allclose(cold.y_u0, warm.y_u0, rtol=0, atol=1e-6):  # the same equilibrium
             np.testing.assert_allclose(warm.tip_position, cold.tip_position, rtol=0,
                                        atol=1e-10)
+            same += 1
+    assert same >= len(twisted) - 1  # (all 15 of this set)
     straight = next(c.q for c in cases if not overlapping(robot, c.q))  # nothing twists
     np.testing.assert_array_equal(reduced_start(robot, straight, np.ones(5)), np.zeros(5))
     far = np.array([1e200, -1e200, 1e200, 0.3, -0.2])  # the reduced integration overflows
