@@ -1,6 +1,7 @@
 """ctrqp: concentric tube robots -- Cosserat-rod mechanics, Jacobian / compliance Hessians by
 derivative propagation, manipulability indices and task-based redundancy resolution."""
 
+import ctrqp.kernel_cache  # noqa: F401  first: numba's cache of the kernels = their sources
 from ctrqp.configuration import Configuration
 from ctrqp.description import RobotDescription, Tube
 from ctrqp.errors import (

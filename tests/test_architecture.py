@@ -16,7 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "ctrqp"
 
 LAYERS = [
-    ["errors", "version"],
+    ["errors", "version", "kernel_cache"],
     ["joint_space"],
     ["description"],
     ["mechanics"],
