@@ -69,7 +69,7 @@ def _compiled() -> bool:
 def announce_compile() -> None:
     """The one-line notice, on stderr, before the first run compiles the numerical core."""
     if not _compiled():
-        print("ctrqp: compiling the numerical core once (1-3 min on 2 cores); later runs "
+        print("ctrqp: compiling the numerical core once (2-4 min on 2 cores); later runs "
               "load it from numba's cache", file=sys.stderr)
 
 
