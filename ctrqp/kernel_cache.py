@@ -6,7 +6,7 @@ call, and inline, numba functions of other files: after an edit of, say,
 running the old code, silently (a test shows it on a two-file package). :func:`refresh`,
 run when ctrqp is imported, hashes every ctrqp source file that defines numba functions
 and, where the hash differs from the one stamped next to the cache, deletes ctrqp's cache
-files, so that every kernel compiles afresh (about a minute) on its first call. Importing
+files, so that every kernel compiles afresh (a few minutes) on its first call. Importing
 this module runs it: ``ctrqp/__init__.py`` imports it before anything that loads a kernel.
 
 This covers the caches numba keeps in the package's ``__pycache__`` folders (a source
@@ -17,6 +17,7 @@ edit of a kernel.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Iterator
 from pathlib import Path
 
 __all__ = ["ROOT", "STAMP_NAME", "kernel_sources", "refresh", "sources_digest"]
@@ -27,22 +28,29 @@ ROOT = Path(__file__).resolve().parent
 STAMP_NAME = "kernels.sha256"
 """The file, in the root's ``__pycache__``, that holds the digest the cache was built from."""
 
-MARK = "@njit"
+MARK = b"@njit"
 """What marks a source file that defines numba functions."""
+
+
+def _kernel_files(root: Path) -> Iterator[tuple[Path, bytes]]:
+    """``(path, contents)`` of every source file under ``root`` that defines numba
+    functions, sorted by path; each file is read once."""
+    for path in sorted(root.rglob("*.py")):
+        if "__pycache__" not in path.parts and MARK in (data := path.read_bytes()):
+            yield path, data
 
 
 def kernel_sources(root: Path = ROOT) -> list[Path]:
     """The source files under ``root`` that define numba functions, sorted."""
-    return sorted(p for p in root.rglob("*.py")
-                  if "__pycache__" not in p.parts and MARK in p.read_text(encoding="utf-8"))
+    return [path for path, _ in _kernel_files(root)]
 
 
 def sources_digest(root: Path = ROOT) -> str:
     """SHA-256 over the relative paths and contents of :func:`kernel_sources`."""
     h = hashlib.sha256()
-    for path in kernel_sources(root):
+    for path, data in _kernel_files(root):
         h.update(path.relative_to(root).as_posix().encode())
-        h.update(path.read_bytes())
+        h.update(data)
     return h.hexdigest()
 
 

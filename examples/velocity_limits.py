@@ -71,5 +71,6 @@ def main() -> None:
         if r["result"].error:
             print(f"{r['stack']}, {r['controller']} stopped: {r['result'].error}")
 
+
 if __name__ == "__main__":
     main()

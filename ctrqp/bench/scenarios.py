@@ -167,7 +167,6 @@ def draw(name: str, tier: str, seed: int, case: int) -> tuple[Scenario, int]:
     raise CtrqpError(f"no valid {tier} case of {name} in 1000 draws")
 
 
-
 def _case(args) -> dict:
     """Run one case with every controller of its file; a JSON-ready record."""
     name, tier, seed, case = args
