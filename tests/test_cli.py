@@ -294,28 +294,32 @@ from ctrqp.cli.common import warm_up
 from ctrqp.scenario import load_scenario
 
 modules = [importlib.import_module(m.name) for m in pkgutil.walk_packages(ctrqp.__path__,
-           "ctrqp.") if m.name.startswith(("ctrqp.mechanics", "ctrqp.derivatives"))]
+           "ctrqp.") if not m.name.startswith(("ctrqp.cli", "ctrqp.__main__"))]
 def signatures():
     return {f"{m.__name__}.{k}": len(v.signatures) for m in modules
             for k, v in vars(m).items() if isinstance(v, CPUDispatcher)}
-warm_up()
-before = signatures()
+new = set()
 for name in ("square", "obstacle", "load"):
     scn = load_scenario(f"tasks/{name}.toml")
+    warm_up(scn)
+    before = signatures()
     scn.compare()
-after = signatures()
-print(sorted(k for k in after if after[k] != before[k]))
+    after = signatures()
+    new |= {k for k in after if after[k] != before[k]}
+print(len(signatures()), sorted(new))
 """
 
 
 @pytest.mark.slow
 def test_warm_up_compiles_every_kernel_a_run_uses():
-    """Timings and ETAs exclude compilation: after the CLI's warm-up, running the shipped
-    scenarios with every controller compiles nothing new (a fresh process)."""
+    """Timings and ETAs exclude compilation: after the CLI's warm-up for a shipped scenario,
+    running it with every controller loads or compiles no kernel of any ctrqp module (a fresh
+    process)."""
     out = subprocess.run([sys.executable, "-c", WARM_UP_COVERS], capture_output=True,
                          text=True, timeout=900, cwd=ROOT)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.strip().splitlines()[-1] == "[]"
+    kernels, new = out.stdout.strip().splitlines()[-1].split(" ", 1)
+    assert int(kernels) > 100 and new == "[]", out.stdout[-2000:]
 
 
 def test_bench_flags_given_as_zero_are_passed():

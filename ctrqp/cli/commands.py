@@ -125,9 +125,7 @@ def _load(args):
         raise UsageError("give a task file or --case SCENARIO:TIER:SEED:N (one of them)")
     _check_outputs(args)
     announce_compile()  # reading the file solves shapes (reach, starts inside obstacles)
-    scn = _bench_case(args.case) if args.case else load_scenario(args.file)
-    warm_up()
-    return scn
+    return _bench_case(args.case) if args.case else load_scenario(args.file)
 
 
 def _write_outputs(args, scn, results: dict, *, compare: bool) -> None:
@@ -173,6 +171,7 @@ def _controller(scn, name: str | None, flag: str):
 def cmd_run(args) -> int:
     scn = _load(args)
     controller = _controller(scn, args.controller, "--controller")
+    warm_up(scn, [controller.name])
     say(args, _header(scn))
     result = scn.run(controller, progress=progress(args), raise_on_failure=False)
     say(args, metrics_table({controller.name: result.metrics()}))
@@ -190,6 +189,7 @@ def cmd_compare(args) -> int:
         names = [c.strip() for c in args.controllers.split(",") if c.strip()]
         for name in names:
             _controller(scn, name, "--controllers")
+    warm_up(scn, names)
     say(args, _header(scn))
     results = scn.compare(names, progress=progress(args))
     say(args, metrics_table({k: r.metrics() for k, r in results.items()}))

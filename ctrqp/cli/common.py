@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -73,10 +74,12 @@ def announce_compile() -> None:
               "load it from numba's cache", file=sys.stderr)
 
 
-def warm_up() -> None:
+def warm_up(scenario=None, controllers=None) -> None:
     """Load (or compile) the numerical core before a progress bar starts or anything is
     timed. Touches every kernel a closed loop uses: cold and warm-started (chord) solves,
-    loaded and unloaded, J and C with and without the Hessians, at body points."""
+    loaded and unloaded, J and C with and without the Hessians, at body points; with a
+    ``scenario``, also the first two steps of each of its ``controllers`` (names; default:
+    those the file lists), which load the solvers', the weights' and the indices' kernels."""
     from ctrqp.robot import paper_robot
 
     robot = paper_robot()
@@ -87,3 +90,19 @@ def warm_up() -> None:
     robot.solve(near, guess=robot.solve(q))  # unloaded: the reduced problem's warm start
     robot.kinematics(near, wrench, guess=shape)
     robot.kinematics(near, wrench, guess=shape, hessians=True, points=[0.05])
+    if scenario is not None:
+        _rehearse(scenario, controllers)
+
+
+def _rehearse(scenario, controllers) -> None:
+    """The first two steps of each of ``controllers`` on ``scenario`` (failures ignored: the
+    run itself reports them)."""
+    from dataclasses import replace
+
+    from ctrqp.scene import Trajectory
+
+    path = scenario.trajectory
+    short = replace(scenario, trajectory=Trajectory(path.points[:2], (), path.name))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        short.compare(controllers)
