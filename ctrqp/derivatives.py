@@ -270,6 +270,9 @@ def kinematics_at(shape: Shape, *, hessians: Hessians = False,
         record = R == 0 and shape.untested
         Y, b, Yp, path, evals, nodes = core.evaluate_nodes(
             tp, shape.q, shape.wrench, shape.y_u0, S1, R, pts, max_step, record)
+        if R == 0:  # for the next warm start: the exact B_u and the tangent predictor
+            shape.with_boundary_derivatives(np.ascontiguousarray(b[:, fields:]),
+                                            np.ascontiguousarray(b[:, 1:fields]))
         if record:
             shape.with_fields(np.ascontiguousarray(path[:, 0]), nodes, fields,
                               np.ascontiguousarray(b[:, fields:]))

@@ -483,6 +483,48 @@ def test_warm_unloaded_solves_start_from_the_reduced_problem():
     np.testing.assert_array_equal(reduced_start(robot, twisted[0].q, far), far)
 
 
+def test_warm_loaded_solves_start_from_the_tangent_of_computed_kinematics():
+    """A shape whose kinematics were computed keeps the first pass's exact ``B_u`` and ``B_x =
+    d b / d [q, w]``: a loaded warm start from it begins at the tangent predictor (first-order
+    accurate: halving the step quarters its error) with the exact ``B_u``. On the loaded
+    cases of the honest set it lands on the plain warm start's equilibrium, with fewer chord
+    iterations and fewer Newton fallbacks."""
+    from ctrqp.bench.sets import honest_cases
+    from ctrqp.derivatives import kinematics_at
+
+    robot = paper_robot()
+    cases = [c for c in honest_cases(robot, 40, 0) if np.any(c.wrench)]
+    plain_cost = tangent_cost = plain_newton = tangent_newton = 0
+    for c in cases:
+        prev = robot.solve(c.previous, c.wrench)
+        plain = robot.solve(c.q, c.wrench, guess=prev, check_stability=False)
+        assert prev.warm_matrix is prev.chord_matrix  # nothing kept yet
+        kinematics_at(prev)
+        np.testing.assert_array_equal(prev.warm_matrix, prev.bc_jacobian)
+        tangent = robot.solve(c.q, c.wrench, guess=prev, check_stability=False)
+        np.testing.assert_allclose(tangent.tip_position, plain.tip_position, rtol=0,
+                                   atol=1e-10)
+        plain_cost += plain.rhs_evaluations
+        tangent_cost += tangent.rhs_evaluations
+        plain_newton += plain.method != "chord"
+        tangent_newton += tangent.method != "chord"
+    assert tangent_cost < plain_cost and tangent_newton < plain_newton, (  # 33873 / 36323, 2 / 4
+        tangent_cost, plain_cost, tangent_newton, plain_newton)
+    c = cases[0]
+    prev = robot.solve(c.previous, c.wrench)
+    kinematics_at(prev)
+    errors = []
+    for h in (1.0, 0.5, 0.25):
+        q = prev.q + h * (c.q - prev.q)
+        exact = robot.solve(q, c.wrench, guess=prev).y_u0
+        errors.append(np.abs(prev.predicted_y_u0(q, c.wrench) - exact).max())
+        assert errors[-1] < 0.1 * np.abs(prev.y_u0 - exact).max()
+    assert 3.0 < errors[0] / errors[1] < 5.0 and 3.0 < errors[1] / errors[2] < 5.0, errors
+    fresh = robot.solve(c.previous, c.wrench)
+    fresh.with_boundary_derivatives(np.zeros((5, 5)), np.zeros((5, 12)))  # singular B_u
+    np.testing.assert_array_equal(fresh.predicted_y_u0(c.q, c.wrench), fresh.y_u0)
+
+
 def test_cold_solve_is_deterministic():
     robot = paper_robot()
     q = robot.q_from([0.3, 2.0, -1.0], [0.03, 0.04, 0.08])

@@ -36,9 +36,10 @@ class Shape:
     iterations, rhs_evaluations:
         Newton iterations and right-hand-side evaluations spent by the solve.
     chord_matrix:
-        The boundary Jacobian ``B_u = d b / d y_u(0)`` that warm starts from this shape use for
-        chord iterations: exact at this solution after a Newton solve, inherited from the
-        guess after a chord solve (:attr:`bc_jacobian` is always exact).
+        The boundary Jacobian ``B_u = d b / d y_u(0)`` of the solve: exact at this solution
+        after a Newton solve, inherited from the guess after a chord solve
+        (:attr:`bc_jacobian` is always exact). Warm starts from this shape iterate with it,
+        unless the kinematics' first pass kept the exact one (:attr:`warm_matrix`).
     method:
         How the solve converged: ``"chord"``, ``"newton"``, ``"continuation"``,
         ``"restarts"``, ``"scipy-root"``, ``"snap-through"``, ``"multistart"`` or
@@ -68,6 +69,7 @@ class Shape:
     _jacobi: list = field(default_factory=list, repr=False, compare=False)
     _fields: list = field(default_factory=list, repr=False, compare=False)
     _first: list = field(default_factory=list, repr=False, compare=False)
+    _tangent: list = field(default_factory=list, repr=False, compare=False)
 
     @property
     def bc_jacobian(self) -> np.ndarray:
@@ -128,6 +130,36 @@ class Shape:
     def first_pass(self) -> tuple[np.ndarray, np.ndarray, int] | None:
         """The jets kept by :meth:`with_first_pass`, else ``None``."""
         return (self._first[0], self._first[1], self._first[2]) if self._first else None
+
+    def with_boundary_derivatives(self, Bu: np.ndarray, Bx: np.ndarray) -> Shape:
+        """This shape with the boundary residual's derivatives at its solution, ``B_u = d b /
+        d y_u(0)`` and ``B_x = d b / d [q, w]`` (the columns of an integration seeded along
+        every input: the kinematics' first pass), kept for the warm starts from it
+        (:attr:`warm_matrix`, :meth:`predicted_y_u0`); returns ``self``."""
+        self._tangent[:] = [Bu, Bx]
+        return self
+
+    @property
+    def warm_matrix(self) -> np.ndarray:
+        """The ``B_u`` warm starts from this shape begin their chord iterations with: the exact
+        one where :meth:`with_boundary_derivatives` kept it, else :attr:`chord_matrix`."""
+        return self._tangent[0] if self._tangent else self.chord_matrix
+
+    def predicted_y_u0(self, q: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+        """``y_u(0)`` at the neighbouring inputs ``(q, wrench)`` to first order along this
+        equilibrium's branch (the tangent predictor of continuation methods): ``y_u(0) -
+        B_u^-1 B_x [dq, dw]`` where :meth:`with_boundary_derivatives` kept the derivatives,
+        else (or where ``B_u`` is singular) this shape's ``y_u(0)``."""
+        if not self._tangent:
+            return self.y_u0.copy()
+        Bu, Bx = self._tangent
+        dx = np.concatenate((np.asarray(q, dtype=np.float64) - self.q,
+                             np.asarray(wrench, dtype=np.float64) - self.wrench))
+        try:
+            step = np.linalg.solve(Bu, Bx @ dx)
+        except np.linalg.LinAlgError:
+            return self.y_u0.copy()
+        return self.y_u0 - step if np.isfinite(step).all() else self.y_u0.copy()
 
     def with_test(self, test: Stability) -> Shape:
         """This shape with its Jacobi test ``test`` (computed elsewhere, as

@@ -108,12 +108,14 @@ def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
     loaded = bool(np.any(w != 0.0))
     if isinstance(guess, Shape) and not loaded:
         yu = reduced_start(robot, q, yu)
+    elif isinstance(guess, Shape) and start is None:
+        yu = guess.predicted_y_u0(q, w)
     unloaded_start = yu if guess is not None else cold_start(robot, q)
     res = stall = None
     method = "chord"
     if isinstance(guess, Shape):
         search.starts += 1
-        res = search.record(chord(robot, q, w, yu, guess.chord_matrix))
+        res = search.record(chord(robot, q, w, yu, guess.warm_matrix))
     if not converged(res):
         method = "newton"
     if not converged(res) and (guess is not None or not loaded):  # from the chord's best

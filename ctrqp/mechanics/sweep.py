@@ -232,8 +232,9 @@ def warm_shapes(robot, qs: np.ndarray, ws: np.ndarray, stops: np.ndarray,
     if np.array_equal(guess.q, qs[0]) and np.array_equal(guess.wrench, ws[0]):
         return []  # the guess itself (solve_shape returns it)
     stops = np.asarray(stops, bool) | np.any(ws[:, 3:] != 0.0, axis=1)  # tested conservative
-    count, store = warm_rows(robot.tube_table, qs, ws, stops, guess.y_u0,
-                             np.ascontiguousarray(guess.chord_matrix), robot.max_step,
+    start = guess.predicted_y_u0(qs[0], ws[0]) if np.any(ws[0] != 0.0) else guess.y_u0
+    count, store = warm_rows(robot.tube_table, qs, ws, stops, start,
+                             np.ascontiguousarray(guess.warm_matrix), robot.max_step,
                              TOLERANCE, CHORD_ITER, MAX_ITER, MAX_PHASE_STEP)
     done = np.arange(len(qs)) < count
     return [s for s in _shapes(robot, qs[:count], ws[:count], done[:count], store)
