@@ -231,6 +231,30 @@ def test_warm_rows_are_the_row_by_row_warm_starts_bit_for_bit(robot, wrench, gam
             prev = shape
 
 
+def test_warm_rows_from_a_shape_with_kinematics_start_from_its_tangent(robot):
+    """Where the first row's guess carries the kinematics' boundary derivatives, the batch
+    starts it from the tangent predictor with the exact ``B_u``, as ``solve_shape`` does."""
+    from ctrqp.derivatives import kinematics_at
+    from ctrqp.mechanics.sweep import warm_shapes
+
+    w = np.array([0.02, -0.03, 0.05, 0.0, 0.0, 0.0])
+    q0 = robot.q_from([0.3, 2.0, -1.0], [0.06, 0.05, 0.04])
+    qs = q0 + np.outer(np.arange(1, 5), np.tile([0.02, -4e-4], 3))
+    guess = robot.solve(q0, w)
+    kinematics_at(guess)
+    assert guess.warm_matrix is not guess.chord_matrix
+    run = warm_shapes(robot, qs, np.tile(w, (4, 1)), np.zeros(4, bool), guess)
+    assert len(run) == 4
+    prev = guess
+    for q, shape in zip(qs, run):
+        ref = solve_shape(robot, q, w, guess=prev, fallbacks=False)
+        np.testing.assert_array_equal(shape.tip_position, ref.tip_position)
+        assert shape.residual == ref.residual and shape.method == ref.method
+        prev = ref
+    plain = solve_shape(robot, qs[0], w, guess=robot.solve(q0, w), fallbacks=False)
+    assert not np.array_equal(plain.y_u0, run[0].y_u0)  # the tangent start made a difference
+
+
 def test_bench_map_rows_case_times_each_quantity_set():
     from ctrqp.bench.maps import bench_map, table
 
