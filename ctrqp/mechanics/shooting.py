@@ -7,7 +7,9 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
    value-only integrations (several times cheaper), while they converge fast; unloaded,
    from the solution of the problem reduced to torsion by Newton from the previous shape's
    torsions (:func:`~ctrqp.mechanics.stages.reduced_start`; the chord iterations then
-   usually accept it at once);
+   usually accept it at once); loaded, from the tangent predictor with the exact ``B_u``
+   where the previous shape's kinematics were computed (:meth:`Shape.predicted_y_u0`,
+   :attr:`Shape.warm_matrix`);
 1. damped Newton with the exact residual Jacobian ``B_u`` (first-order jets) and a
    backtracking line search, from ``guess`` (a previous :class:`Shape` or ``y_u0``: the
    warm start follows the equilibrium branch it is given; after stage 0, from its iterate of
