@@ -246,7 +246,7 @@ def test_warm_rows_from_a_shape_with_kinematics_start_from_its_tangent(robot):
     run = warm_shapes(robot, qs, np.tile(w, (4, 1)), np.zeros(4, bool), guess)
     assert len(run) == 4
     prev = guess
-    for q, shape in zip(qs, run):
+    for q, shape in zip(qs, run, strict=True):
         ref = solve_shape(robot, q, w, guess=prev, fallbacks=False)
         np.testing.assert_array_equal(shape.tip_position, ref.tip_position)
         assert shape.residual == ref.residual and shape.method == ref.method
