@@ -45,7 +45,8 @@ class Configuration:
 
     ``start``: the ``y_u(0)`` the warm solve from ``guess`` starts from (see
     :func:`~ctrqp.mechanics.shooting.solve_shape`; ``integrate(..., predict=True)`` passes
-    the tangent predictor of :meth:`predicted`).
+    the tangent predictor of :meth:`predicted`, which a loaded warm start from a shape with
+    computed kinematics uses anyway).
 
     ``check_stability`` (default): an elastically unstable equilibrium raises an
     :class:`~ctrqp.errors.UnstableEquilibriumWarning` at construction. Without it (a control
@@ -107,26 +108,28 @@ class Configuration:
 
     def predicted(self, dq: np.ndarray, dw: np.ndarray) -> np.ndarray | None:
         """The tangent predictor ``y_u(0) + d y_u(0)/d(q, w) [dq; dw]`` of the shooting unknowns
-        after a change ``dq``, ``dw`` (first order along the branch), from the cached
-        kinematics; ``None`` where none was computed.
+        after a change ``dq``, ``dw`` (first order along the branch,
+        :meth:`Shape.predicted_y_u0 <ctrqp.mechanics.shape.Shape.predicted_y_u0>`), from the
+        cached kinematics; ``None`` where none was computed.
 
-        The control loop does not start from it: on the randomised cases of ``ctrqp bench
-        scenarios`` it changed no result beyond round-off at first, but the controllers'
-        discrete decisions (active sets, re-planned steps) amplify a 1e-12 difference of the
-        warm start into another run, e.g. case 14 of the obstacle file (mild, seed 0): the
-        largest tracking error 0.096 mm without it, 7.9 mm with it; over the four tables
-        (mild and broad, seeds 0 and 1) four cases fell above 1 mm and none below."""
-        for kin in self._cache:
-            if kin.dyu_dx is not None:
-                return self.shape.y_u0 + kin.dyu_dx @ np.concatenate([dq, dw])
-        return None
+        A loaded warm start from this shape begins there anyway once the kinematics were
+        computed (:func:`~ctrqp.mechanics.shooting.solve_shape`). An unloaded one begins at
+        the problem reduced to torsion, solved from the previous torsions: the loop does not
+        pass the predictor there. Before that reduced start existed, starting the unloaded
+        solves from the predictor changed no result beyond round-off at first, but the
+        controllers' discrete decisions (active sets, re-planned steps) amplified a 1e-12
+        difference of the warm start into another run (case 14 of the obstacle file, mild,
+        seed 0: the largest tracking error 0.096 mm without it, 7.9 mm with it)."""
+        if not any(kin.dyu_dx is not None for kin in self._cache):
+            return None
+        return self.shape.predicted_y_u0(self.q + dq, self.wrench + dw)
 
     def integrate(self, qdot: ArrayLike, dt: float, *, predict: bool = False) -> Configuration:
         """The configuration at ``q + qdot dt`` under the same wrench, warm-started from this
-        shape (same equilibrium branch). With ``predict``, from the tangent predictor
-        (:meth:`predicted`) where the kinematics were computed here: a third fewer warm
-        solves need Newton after the chord iterations (``ctrqp bench step``), but the loop
-        does not use it, see ``Configuration.predicted``.
+        shape (same equilibrium branch); loaded, from the tangent predictor where the
+        kinematics were computed here. With ``predict``, unloaded too: the torsion-reduced
+        start is then solved from the predicted torsions (the loop does not, see
+        :meth:`predicted`).
 
         Raises :class:`~ctrqp.errors.ConfigurationError` naming the joint and the limit when
         the new joints leave the joint space (checked before any solve).
@@ -143,8 +146,9 @@ class Configuration:
                              start=self.predicted(step, np.zeros(6)) if predict else None)
 
     def with_wrench(self, wrench: ArrayLike | None, *, predict: bool = False) -> Configuration:
-        """The same joints under another tip wrench, warm-started from this shape (with
-        ``predict``, from the tangent predictor where the kinematics were computed here)."""
+        """The same joints under another tip wrench, warm-started from this shape (under a
+        load, from the tangent predictor where the kinematics were computed here; with
+        ``predict``, the unloaded start too, as :meth:`integrate`)."""
         start = (self.predicted(np.zeros(self.robot.dof), check_wrench(wrench) - self.wrench)
                  if predict else None)
         return Configuration(self.robot, self.q, wrench, guess=self.shape,
