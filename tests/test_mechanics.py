@@ -457,7 +457,9 @@ def test_warm_start_from_a_neighbour(loaded):
 def test_warm_unloaded_solves_start_from_the_reduced_problem():
     """An unloaded warm solve starts from the torsion-reduced problem's solution found by
     Newton from the neighbour's torsions: on the unloaded, twisted cases of the honest set
-    the chord iterations accept it at once, on the cold solve's equilibrium."""
+    it is accepted at once, on the cold solve's equilibrium; by Newton where the Jacobi test
+    follows (its integration keeps the fields), else by the chord iterations, the same
+    shape bit for bit."""
     from ctrqp.bench.sets import honest_cases, overlapping
     from ctrqp.mechanics.stages import reduced_start
 
@@ -468,8 +470,14 @@ def test_warm_unloaded_solves_start_from_the_reduced_problem():
     same = 0
     for c in twisted:
         prev = robot.solve(c.previous)
-        warm = robot.solve(c.q, guess=prev)
-        assert (warm.method, warm.iterations) == ("chord", 0)
+        warm = robot.solve(c.q, guess=prev)  # the test follows: Newton keeps its fields
+        assert (warm.method, warm.iterations) == ("newton", 0)
+        loop = robot.solve(c.q, guess=prev, check_stability=False)  # the loop's warm start
+        assert (loop.method, loop.iterations) == ("chord", 0)
+        np.testing.assert_array_equal(loop.positions, warm.positions)
+        np.testing.assert_array_equal(loop.y_u0, warm.y_u0)
+        assert loop.residual == warm.residual
+        assert loop.jacobi_test.index == warm.jacobi_test.index
         assert warm.residual <= 1e-10 and not np.any(warm.y_u0[robot.n:])
         cold = robot.solve(c.q)
         if np.allclose(cold.y_u0, warm.y_u0, rtol=0, atol=1e-6):  # the same equilibrium

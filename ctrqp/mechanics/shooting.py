@@ -6,10 +6,11 @@ see :func:`ctrqp.mechanics.core.boundary`) is at most ``TOLERANCE``:
 0. from a previous :class:`Shape`: chord iterations with its boundary Jacobian and
    value-only integrations (several times cheaper), while they converge fast; unloaded,
    from the solution of the problem reduced to torsion by Newton from the previous shape's
-   torsions (:func:`~ctrqp.mechanics.stages.reduced_start`; the chord iterations then
-   usually accept it at once); loaded, from the tangent predictor with the exact ``B_u``
-   where the previous shape's kinematics were computed (:meth:`Shape.predicted_y_u0`,
-   :attr:`Shape.warm_matrix`);
+   torsions (:func:`~ctrqp.mechanics.stages.reduced_start`), usually accepted at once: by
+   the chord iterations, or where the Jacobi test follows (``check_stability``) by Newton,
+   whose first-order integration keeps the fields the test reads; loaded, from the tangent
+   predictor with the exact ``B_u`` where the previous shape's kinematics were computed
+   (:meth:`Shape.predicted_y_u0`, :attr:`Shape.warm_matrix`);
 1. damped Newton with the exact residual Jacobian ``B_u`` (first-order jets) and a
    backtracking line search, from ``guess`` (a previous :class:`Shape` or ``y_u0``: the
    warm start follows the equilibrium branch it is given; after stage 0, from its iterate of
@@ -91,6 +92,7 @@ from ctrqp.mechanics.stages import (
     continuation,
     converged,
     initial_guess,
+    newton,
     ramp,
     reduced_start,
     restart_starts,
@@ -103,9 +105,13 @@ from ctrqp.mechanics.unloaded import stable_sweep
 __all__ = ["TOLERANCE", "check_wrench", "find_equilibria", "solve_shape", "stable_search"]
 
 def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
-           prefer_stable: bool = True, start: np.ndarray | None = None) -> Shape:
+           prefer_stable: bool = True, start: np.ndarray | None = None,
+           tested: bool = False) -> Shape:
     """Stages 0-7 (see the module notes; without ``fallbacks`` only 0-4: the solver as it was
-    before stages 5-7) for validated inputs."""
+    before stages 5-7) for validated inputs. ``tested``: the Jacobi test follows, so an
+    unloaded warm start accepts the reduced start by Newton, whose first-order integration
+    keeps the fields the test reads (the same shape as the chord's value-only integration
+    gives, bit for bit, without the test's own integration)."""
     yu = initial_guess(robot, guess) if start is None else start
     loaded = bool(np.any(w != 0.0))
     if isinstance(guess, Shape) and not loaded:
@@ -117,7 +123,11 @@ def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
     method = "chord"
     if isinstance(guess, Shape):
         search.starts += 1
-        res = search.record(chord(robot, q, w, yu, guess.warm_matrix))
+        if tested and not loaded:
+            method = "newton"
+            res = search.record(newton(robot, q, w, yu))
+        else:
+            res = search.record(chord(robot, q, w, yu, guess.warm_matrix))
     if not converged(res):
         method = "newton"
     if not converged(res) and (guess is not None or not loaded):  # from the chord's best
@@ -223,7 +233,7 @@ def solve_shape(robot, q, wrench=None, *, guess=None, check_stability: bool = Tr
             and np.array_equal(guess.wrench, w)):
         return guess  # the same problem: its solution
     shape = _solve(robot, q, w, guess, Search(), fallbacks=fallbacks,
-                   prefer_stable=prefer_stable, start=start)
+                   prefer_stable=prefer_stable, start=start, tested=check_stability)
     warn_compressive_load(shape)
     if check_stability and not shape.stable:
         test = shape.jacobi_test
