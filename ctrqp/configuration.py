@@ -110,7 +110,8 @@ class Configuration:
         """The tangent predictor ``y_u(0) + d y_u(0)/d(q, w) [dq; dw]`` of the shooting unknowns
         after a change ``dq``, ``dw`` (first order along the branch,
         :meth:`Shape.predicted_y_u0 <ctrqp.mechanics.shape.Shape.predicted_y_u0>`), from the
-        cached kinematics; ``None`` where none was computed.
+        derivatives the kinematics kept on the shape; ``None`` where none were computed
+        (:attr:`Shape.keeps_tangent <ctrqp.mechanics.shape.Shape.keeps_tangent>`).
 
         A loaded warm start from this shape begins there anyway once the kinematics were
         computed (:func:`~ctrqp.mechanics.shooting.solve_shape`). An unloaded one begins at
@@ -120,7 +121,7 @@ class Configuration:
         controllers' discrete decisions (active sets, re-planned steps) amplified a 1e-12
         difference of the warm start into another run (case 14 of the obstacle file, mild,
         seed 0: the largest tracking error 0.096 mm without it, 7.9 mm with it)."""
-        if not any(kin.dyu_dx is not None for kin in self._cache):
+        if not self.shape.keeps_tangent:
             return None
         return self.shape.predicted_y_u0(self.q + dq, self.wrench + dw)
 

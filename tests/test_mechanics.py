@@ -491,6 +491,41 @@ def test_warm_unloaded_solves_start_from_the_reduced_problem():
     np.testing.assert_array_equal(reduced_start(robot, twisted[0].q, far), far)
 
 
+def test_a_failed_newton_from_the_reduced_start_is_not_repeated(monkeypatch):
+    """Where Newton from the reduced start of an unloaded, tested warm solve fails (here the
+    guess's unknowns overflow the reduced integration, which then returns them), the solve goes
+    on to the stages after Newton without a second Newton from that Newton's last iterate:
+    as many Newton solves start from the guess as after the chord's failure (whose stage 1
+    starts there), and both end on the cold solve's equilibrium (the branch is lost)."""
+    from ctrqp.bench.sets import honest_cases, overlapping
+    from ctrqp.mechanics import core
+
+    robot = paper_robot()
+    case = next(c for c in honest_cases(robot, 6, 0)
+                if not np.any(c.wrench) and overlapping(robot, c.q))
+    q = case.q
+    far = np.array([1e200, -1e200, 1e200, 0.3, -0.2])
+    guess = dataclasses.replace(robot.solve(case.previous), y_u0=far)
+    starts = []
+    newton = core.newton
+
+    def counted(tp, q_, w, yu0, *args):
+        starts.append(yu0.copy())
+        return newton(tp, q_, w, yu0, *args)
+
+    monkeypatch.setattr(core, "newton", counted)
+    shape = robot.solve(q, guess=guess)
+    tested = sum(np.array_equal(s, far) for s in starts)
+    starts.clear()
+    chord = robot.solve(q, guess=guess, check_stability=False)  # chord, then stage 1's Newton
+    assert tested == sum(np.array_equal(s, far) for s in starts) >= 1
+    assert shape.method == chord.method == "cold-fallback"
+    np.testing.assert_array_equal(shape.y_u0, chord.y_u0)
+    monkeypatch.setattr(core, "newton", newton)
+    np.testing.assert_allclose(shape.tip_position, robot.solve(q).tip_position, rtol=0,
+                               atol=1e-10)
+
+
 def test_warm_loaded_solves_start_from_the_tangent_of_computed_kinematics():
     """A shape whose kinematics were computed keeps the first pass's exact ``B_u`` and ``B_x =
     d b / d [q, w]``: a loaded warm start from it begins at the tangent predictor (first-order

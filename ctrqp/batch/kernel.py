@@ -112,8 +112,7 @@ def _solve(robot, q, w, prev: Shape | None, start: str) -> tuple[Shape, int]:
     if start == "cold" or prev is None:
         return solve_shape(robot, q, w, check_stability=False), st.OK
     try:
-        warm: Shape | None = solve_shape(robot, q, w, guess=prev, check_stability=False,
-                                         fallbacks=False)
+        warm: Shape | None = solve_shape(robot, q, w, guess=prev, fallbacks=False)
     except ConvergenceError:
         warm = None
     if warm is not None and warm.method in WARM_METHODS and warm.stable:

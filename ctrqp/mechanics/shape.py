@@ -140,6 +140,13 @@ class Shape:
         return self
 
     @property
+    def keeps_tangent(self) -> bool:
+        """Whether :meth:`with_boundary_derivatives` kept ``B_u`` and ``B_x`` (the kinematics
+        were computed at this shape), so that :meth:`predicted_y_u0` follows the branch's
+        tangent."""
+        return bool(self._tangent)
+
+    @property
     def warm_matrix(self) -> np.ndarray:
         """The ``B_u`` warm starts from this shape begin their chord iterations with: the exact
         one where :meth:`with_boundary_derivatives` kept it, else :attr:`chord_matrix`."""

@@ -111,7 +111,8 @@ def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
     before stages 5-7) for validated inputs. ``tested``: the Jacobi test follows, so an
     unloaded warm start accepts the reduced start by Newton, whose first-order integration
     keeps the fields the test reads (the same shape as the chord's value-only integration
-    gives, bit for bit, without the test's own integration)."""
+    gives, bit for bit, without the test's own integration); where that Newton fails, the
+    stages after 1 follow, as after a failed stage 1."""
     yu = initial_guess(robot, guess) if start is None else start
     loaded = bool(np.any(w != 0.0))
     if isinstance(guess, Shape) and not loaded:
@@ -121,16 +122,17 @@ def _solve(robot, q, w, guess, search, *, fallbacks: bool = True,
     unloaded_start = yu if guess is not None else cold_start(robot, q)
     res = stall = None
     method = "chord"
+    stage_one = True
     if isinstance(guess, Shape):
         search.starts += 1
-        if tested and not loaded:
-            method = "newton"
+        if tested and not loaded:  # stage 1 itself, from the reduced start
+            method, stage_one = "newton", False
             res = search.record(newton(robot, q, w, yu))
         else:
             res = search.record(chord(robot, q, w, yu, guess.warm_matrix))
     if not converged(res):
         method = "newton"
-    if not converged(res) and (guess is not None or not loaded):  # from the chord's best
+    if stage_one and not converged(res) and (guess is not None or not loaded):
         res = search.newton(robot, q, w, unloaded_start if res is None else res[0])
     if not converged(res) and loaded:
         method = "continuation"

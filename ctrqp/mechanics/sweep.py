@@ -4,10 +4,10 @@ arguments, so the same bits), where its first stages find a stable equilibrium:
 
 * cold and unloaded (:func:`cold_shapes`): damped Newton from the solution of the problem
   reduced to torsion (:func:`ctrqp.mechanics.torsion.start`);
-* warm from the previous row (:func:`warm_shapes`): chord iterations with the previous
-  row's ``B_u`` (unloaded, from the reduced problem's solution near its ``y_u(0)``), then
-  Newton from its ``y_u(0)`` (``solve_shape(..., guess=previous)``),
-  each row the guess of the next;
+* warm from the previous row (:func:`warm_shapes`, as ``solve_shape(..., guess=previous)``):
+  unloaded, Newton from the reduced problem's solution near its ``y_u(0)``; loaded, chord
+  iterations with the previous row's ``B_u``, then Newton from their best iterate; each row
+  the guess of the next;
 
 then the Jacobi test of the equilibrium (:func:`~ctrqp.mechanics.conjugate.jacobi_count`, from
 the fields of Newton's last integration where Newton finished). Cold rows whose kinematics
@@ -136,24 +136,27 @@ def cold_rows(tp, qs, todo, max_step, tol, max_iter, max_phase_step, first):
 
 @njit(cache=True)
 def _warm(tp, q, w, yu, B, max_step, tol, chord_iter, max_iter):
-    """Chord iterations from ``(yu, B)`` (unloaded, from the reduced problem's solution
-    :func:`~ctrqp.mechanics.torsion.warm_start` near ``yu``, as
-    :func:`~ctrqp.mechanics.stages.reduced_start`), else Newton from their best iterate (from ``yu``
-    where ``B`` is singular): ``(method code or -1,
-    y_u(0), residual, iterations, matrix kept, path, evaluations, Jacobi fields at the nodes
-    (Newton; none after chord iterations))``."""
+    """A warm start from ``(yu, B)`` as ``solve_shape(..., guess=previous, fallbacks=False)``
+    makes it before its Jacobi test: unloaded, Newton from the reduced problem's solution
+    :func:`~ctrqp.mechanics.torsion.warm_start` near ``yu`` (as
+    :func:`~ctrqp.mechanics.stages.reduced_start`; usually accepted without an iteration, its
+    integration keeps the fields the test reads); loaded, chord iterations, else Newton from
+    their best iterate (from ``yu`` where ``B`` is singular): ``(method code or -1, y_u(0),
+    residual, iterations, matrix kept, path, evaluations, Jacobi fields at the nodes (Newton;
+    none after chord iterations))``."""
     NS = state_size(tp.shape[0])
     none = np.zeros((0, NS, tp.shape[0] + 3))
-    if not np.any(w != 0.0):  # as solve_shape: from the reduced problem's solution
-        yu = torsion.warm_start(tp, q, yu, max_step, tol, STEP_ITER, WARM_HALVINGS)
     start = yu
-    try:
-        yc, rc, itc, pc, evc, ok = core.chord(tp, q, w, yu, B, max_step, tol, chord_iter)
-        if ok:
-            return 0, yc, rc, itc, B, pc, evc, none
-        start = yc
-    except Exception:  # a singular B
-        pass
+    if not np.any(w != 0.0):
+        yu = start = torsion.warm_start(tp, q, yu, max_step, tol, STEP_ITER, WARM_HALVINGS)
+    else:
+        try:
+            yc, rc, itc, pc, evc, ok = core.chord(tp, q, w, yu, B, max_step, tol, chord_iter)
+            if ok:
+                return 0, yc, rc, itc, B, pc, evc, none
+            start = yc
+        except Exception:  # a singular B
+            pass
     try:
         yn, rn, itn, Bn, pn, evn, ok, nodes = core.newton(tp, q, w, start, max_step, tol,
                                                           max_iter, 20)
