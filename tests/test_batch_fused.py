@@ -258,13 +258,16 @@ def test_warm_rows_from_a_shape_with_kinematics_start_from_its_tangent(robot):
 def test_bench_map_rows_case_times_each_quantity_set():
     from ctrqp.bench.maps import bench_map, table
 
-    data = bench_map(samples=24, hessian_samples=6, parts=("rows",))
+    data = bench_map(samples=24, hessian_samples=6, parts=("rows", "warm"))
     rows = data["rows"]
     assert rows["codes"] == ["ctrqp"]
     for name, count in (("tip", 24), ("jvmi", 24), ("hessian", 6)):
         assert rows[name]["rows"] == count and rows[name]["ms_per_row"]["ctrqp"] > 0.0
         assert rows[name]["speedup"] == 1.0
     assert "rows     jvmi, 24 rows, one process: ms per row ctrqp" in table(data)
+    warm = data["warm"]  # the warm-start grid map
+    assert warm["rows"] == 2400 and warm["ms_per_row"]["ctrqp"] > 0.0
+    assert "warm     tip and stability, warm starts along grid lines, 2400 rows" in table(data)
     with pytest.raises(ValueError, match="unknown cases"):
         bench_map(parts=("rowz",))
 

@@ -16,6 +16,8 @@ cases include the start:
   x1.7 to x2.2);
 * ``memory``: the peak resident memory of a fresh process that streams a tip-only map of
   N rows to ``.npz`` (its own, and the largest of its workers'), for each N;
+* ``warm``: the time per row of one process for a warm-start map (``start="warm"``, tip
+  and stability) of a grid (:data:`WARM_GRID`), against ``baseline`` as ``rows`` does;
 * ``rows``: the time per row of one process (``engine="serial"``, no worker start) for each
   of tip, jvmi and hessian; with ``baseline`` (an importable copy of an earlier ctrqp, see
   :func:`ctrqp.bench.common.codes`) both codes alternate on the same rows, :data:`REPEATS`
@@ -37,6 +39,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 import ctrqp.batch as cb
 from ctrqp.batch.dask_engine import DaskEngine
 from ctrqp.batch.engines import LocalEngine
@@ -45,8 +49,8 @@ from ctrqp.robot import paper_robot
 
 __all__ = ["CASES", "bench_map", "table"]
 
-CASES = ("tip", "jvmi", "hessian", "scaling", "dask", "rows", "memory")
-"""The cases, in the order they run (``rows`` and ``memory`` only when asked for)."""
+CASES = ("tip", "jvmi", "hessian", "scaling", "dask", "warm", "rows", "memory")
+"""The cases, in the order they run (``warm``, ``rows`` and ``memory`` only when asked for)."""
 
 REPEATS = 3
 """Calls of a warm case; the median is reported (one call varied by up to 2x on the shared
@@ -121,28 +125,55 @@ def _dask(count: int, seed: int, workers: int | None) -> dict:
             "ratio": t_dask / t_local, "dashboard": dashboard}
 
 
-def _rows(count: int, hessian_count: int, seed: int, baseline: str | None) -> dict:
-    pkgs = codes(baseline)
+def _per_row(pkgs, quantities, rows_of, start: str = "cold") -> list[float]:
+    """Milliseconds per row of each code in ``pkgs`` for a map of ``quantities`` on the rows
+    ``rows_of(batch, robot)``, one process: the codes alternate, :data:`REPEATS` rounds,
+    medians (after a small map that compiles or loads the kernels)."""
     batches = [module(pkg, "batch") for pkg in pkgs]
     robots = [pkg.paper_robot() for pkg in pkgs]
+    times: list[list[float]] = [[] for _ in pkgs]
+    for batch, robot in zip(batches, robots, strict=True):
+        batch.evaluate(robot, batch.Samples(robot, 64, 99), quantities=quantities,
+                       engine="serial", progress=False, start=start)
+    for _ in range(REPEATS):
+        for k, (batch, robot) in enumerate(zip(batches, robots, strict=True)):
+            rows = rows_of(batch, robot)
+            t0 = time.perf_counter()
+            batch.evaluate(robot, rows, quantities=quantities, engine="serial",
+                           progress=False, start=start)
+            times[k].append(time.perf_counter() - t0)
+    sizes = [rows_of(batch, robot).size for batch, robot in zip(batches, robots, strict=True)]
+    return [1e3 * statistics.median(t) / n for t, n in zip(times, sizes, strict=True)]
+
+
+def _rows(count: int, hessian_count: int, seed: int, baseline: str | None) -> dict:
+    pkgs = codes(baseline)
     out: dict = {"codes": [pkg.__name__ for pkg in pkgs]}
     for name, quantities in QUANTITIES.items():
         n = hessian_count if name == "hessian" else count
-        times: list[list[float]] = [[] for _ in pkgs]
-        for batch, robot in zip(batches, robots, strict=True):  # compile / load the kernels
-            batch.evaluate(robot, batch.Samples(robot, 64, 99), quantities=quantities,
-                           engine="serial", progress=False)
-        for _ in range(REPEATS):
-            for k, (batch, robot) in enumerate(zip(batches, robots, strict=True)):
-                rows = batch.Samples(robot, n, seed)
-                t0 = time.perf_counter()
-                batch.evaluate(robot, rows, quantities=quantities, engine="serial",
-                               progress=False)
-                times[k].append(time.perf_counter() - t0)
-        ms = [1e3 * statistics.median(t) / n for t in times]
+        ms = _per_row(pkgs, quantities, lambda batch, robot, n=n: batch.Samples(robot, n, seed))
         out[name] = {"rows": n, "ms_per_row": dict(zip(out["codes"], ms, strict=True)),
                      "speedup": ms[-1] / ms[0]}
     return out
+
+
+WARM_GRID = ((-3.0, 3.0, 40), (0.03, 0.07, 5), (2.0, 2.0, 1), (0.03, 0.06, 4),
+             (-1.0, 1.0, 3), (0.05, 0.05, 1))
+"""The ``warm`` case's grid of the paper robot, ``(first, last, count)`` per joint
+``alpha_1, gamma_1, ..., gamma_3`` (rad, m): 2,400 rows on lines of 40 along ``alpha_1``."""
+
+
+def _warm_rows(baseline: str | None) -> dict:
+    """A warm-start map (``start="warm"``, tip and stability) of :data:`WARM_GRID`."""
+    pkgs = codes(baseline)
+    names = [pkg.__name__ for pkg in pkgs]
+
+    def grid(batch, robot):
+        return batch.Grid(robot, tuple(np.linspace(*axis) for axis in WARM_GRID))
+
+    ms = _per_row(pkgs, ("tip", "stability"), grid, start="warm")
+    return {"codes": names, "rows": int(np.prod([a[2] for a in WARM_GRID])),
+            "ms_per_row": dict(zip(names, ms, strict=True)), "speedup": ms[-1] / ms[0]}
 
 
 def _memory(counts: Sequence[int], seed: int) -> dict:
@@ -160,9 +191,9 @@ def bench_map(*, samples: int = 4000, seed: int = 0, workers: int | None = None,
               hessian_samples: int = 2000, memory: Sequence[int] = (20_000, 100_000),
               parts: Sequence[str] | None = None, quiet: bool = True,
               json_path: str | None = None, baseline: str | None = None) -> dict:
-    """Run the cases ``parts`` (default: all but ``rows`` and ``memory``); returns their
-    figures (``baseline``: see the ``rows`` case)."""
-    parts = tuple(parts or CASES[:-2])
+    """Run the cases ``parts`` (default: all but ``warm``, ``rows`` and ``memory``); returns
+    their figures (``baseline``: see the ``warm`` and ``rows`` cases)."""
+    parts = tuple(parts or CASES[:-3])
     unknown = sorted(set(parts) - set(CASES))
     if unknown:
         raise ValueError(f"unknown cases {unknown} (available: {', '.join(CASES)})")
@@ -178,6 +209,8 @@ def bench_map(*, samples: int = 4000, seed: int = 0, workers: int | None = None,
             data[part] = _scaling(samples, seed, workers)
         elif part == "dask":
             data[part] = _dask(samples, seed, workers)
+        elif part == "warm":
+            data[part] = _warm_rows(baseline)
         elif part == "rows":
             data[part] = _rows(samples, hessian_samples, seed, baseline)
         else:
@@ -204,6 +237,12 @@ def table(data: dict) -> str:
         lines.append(f"  dask     tip only, {d['rows']} rows: local {d['local_s']:.2f} s, "
                      f"LocalCluster {d['dask_s']:.2f} s (x{d['ratio']:.2f}; cluster start "
                      f"{d['cluster_start_s']:.1f} s), dashboard {d['dashboard']}")
+    if "warm" in data:
+        d = data["warm"]
+        ms = ", ".join(f"{k} {v:.3f}" for k, v in d["ms_per_row"].items())
+        ratio = f" (this code x{d['speedup']:.2f} faster)" if len(d["codes"]) > 1 else ""
+        lines.append(f"  warm     tip and stability, warm starts along grid lines, {d['rows']} "
+                     f"rows, one process: ms per row {ms}{ratio}")
     if "rows" in data:
         d = data["rows"]
         for name in QUANTITIES:

@@ -211,11 +211,11 @@ def _bench_batch(kinds) -> None:
                                   help="configurations of the Hessian-set case (default 2000; "
                                        "the paper's benchmark has 10000)"),
         "--parts": dict(metavar="LIST", help="comma-separated cases: tip, jvmi, hessian, "
-                                             "scaling, dask, rows, memory (default all but "
-                                             "rows and memory)"),
+                                             "scaling, dask, warm, rows, memory (default all "
+                                             "but warm, rows and memory)"),
         "--baseline": dict(metavar="MODULE", help="an importable copy of an earlier ctrqp "
-                                                  "(e.g. ctrqp_base) timed by the rows case "
-                                                  "on the same rows"),
+                                                  "(e.g. ctrqp_base) timed by the warm and "
+                                                  "rows cases on the same rows"),
         "--memory": dict(type=POSITIVE, nargs="+", metavar="N",
                          help="row counts of the memory case: peak memory of a tip-only map "
                               "streamed to .npz (default 20000 100000)"),
