@@ -38,11 +38,17 @@ def test_swept_rows_are_the_cold_solves_bit_for_bit(robot, qs, first):
     kept = [s for s in shapes if s is not None and s.first_pass is not None]
     assert (len(kept) > 0.8 * len(qs)) if first else not kept
     for shape in kept[:10]:  # the kept first pass gives the kinematics' own bits
-        ref = kinematics_at(_cold(robot, shape.q), hessians=True)
+        cold = _cold(robot, shape.q)
+        ref = kinematics_at(cold, hessians=True)
+        assert not shape.keeps_tangent
         kin = kinematics_at(shape, hessians=True)
         for name in ("J", "C", "dJ", "dC", "dyu_dx"):
             assert np.array_equal(getattr(kin, name), getattr(ref, name)), name
         assert kin.rhs_evaluations == ref.rhs_evaluations
+        assert shape.keeps_tangent and cold.keeps_tangent  # and the same tangent
+        np.testing.assert_array_equal(shape.warm_matrix, cold.warm_matrix)
+        np.testing.assert_array_equal(shape.predicted_y_u0(shape.q + 1e-3, np.zeros(6)),
+                                      cold.predicted_y_u0(shape.q + 1e-3, np.zeros(6)))
     assert shapes[3] is None
     left = unstable = 0
     for i, (q, shape) in enumerate(zip(qs, shapes, strict=True)):

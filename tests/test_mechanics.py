@@ -555,7 +555,9 @@ def test_warm_loaded_solves_start_from_the_tangent_of_computed_kinematics():
         tangent_cost, plain_cost, tangent_newton, plain_newton)
     c = cases[0]
     prev = robot.solve(c.previous, c.wrench)
+    assert not prev.keeps_tangent
     kinematics_at(prev)
+    assert prev.keeps_tangent
     errors = []
     for h in (1.0, 0.5, 0.25):
         q = prev.q + h * (c.q - prev.q)
