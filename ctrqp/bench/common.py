@@ -14,7 +14,7 @@ from collections.abc import Callable
 import numpy as np
 from tqdm import tqdm
 
-from ctrqp.errors import CtrqpWarning
+from ctrqp.errors import ConfigurationError, CtrqpWarning
 
 __all__ = ["codes", "emit", "module", "robot_of", "run_cases", "stats", "timed", "warm_up"]
 
@@ -47,10 +47,18 @@ def codes(baseline: str | None) -> list:
         sed -i -E 's/\\bctrqp\\./ctrqp_base./g; s/^(from|import) ctrqp\\b/\\1 ctrqp_base/' \\
             $(grep -rl ctrqp /tmp/base/ctrqp_base --include=*.py)
         PYTHONPATH=/tmp/base ctrqp-bench ... baseline="ctrqp_base"
+
+    Raises :class:`~ctrqp.errors.ConfigurationError` where ``baseline`` cannot be imported.
     """
     out = [importlib.import_module("ctrqp")]  # the package as a whole, like the baseline
     if baseline:
-        out.append(importlib.import_module(baseline))
+        try:
+            out.append(importlib.import_module(baseline))
+        except ImportError as exc:
+            raise ConfigurationError(
+                f"the baseline {baseline!r} cannot be imported ({exc}): make a renamed copy "
+                "of an earlier ctrqp (see ctrqp.bench.common.codes) and put its parent folder "
+                "on PYTHONPATH") from None
     return out
 
 
@@ -62,15 +70,15 @@ def module(pkg, name: str):
 def robot_of(pkg, preset: str = "paper", max_step: float | None = None):
     """The preset robot ``preset`` (:data:`ctrqp.robot.PRESETS`) of package ``pkg`` at
     ``max_step``; by default at the step bound its core recommends (``core.STEP_BOUND``; a
-    release without one: its default). ``ValueError`` if ``pkg`` has no such preset (a
-    baseline release may have only the paper robot)."""
+    release without one: its default). :class:`~ctrqp.errors.ConfigurationError` if ``pkg``
+    has no such preset (a baseline release may have only the paper robot)."""
     step = max_step
     if step is None:
         step = getattr(module(pkg, "mechanics.core"), "STEP_BOUND", None)
     presets = getattr(module(pkg, "robot"), "PRESETS", {"paper": pkg.paper_robot})
     if preset not in presets:
-        raise ValueError(f"{pkg.__name__} has no robot preset {preset!r} (it has "
-                         f"{', '.join(presets)})")
+        raise ConfigurationError(f"{pkg.__name__} has no robot preset {preset!r} (it has "
+                                 f"{', '.join(presets)})")
     return presets[preset]() if step is None else presets[preset](step)
 
 

@@ -45,6 +45,7 @@ import ctrqp.batch as cb
 from ctrqp.batch.dask_engine import DaskEngine
 from ctrqp.batch.engines import LocalEngine
 from ctrqp.bench.common import codes, module
+from ctrqp.errors import ConfigurationError
 from ctrqp.robot import paper_robot
 
 __all__ = ["CASES", "bench_map", "table"]
@@ -192,11 +193,12 @@ def bench_map(*, samples: int = 4000, seed: int = 0, workers: int | None = None,
               parts: Sequence[str] | None = None, quiet: bool = True,
               json_path: str | None = None, baseline: str | None = None) -> dict:
     """Run the cases ``parts`` (default: all but ``warm``, ``rows`` and ``memory``); returns
-    their figures (``baseline``: see the ``warm`` and ``rows`` cases)."""
+    their figures (``baseline``: see the ``warm`` and ``rows`` cases); an unknown case raises
+    :class:`~ctrqp.errors.ConfigurationError`."""
     parts = tuple(parts or CASES[:-3])
     unknown = sorted(set(parts) - set(CASES))
     if unknown:
-        raise ValueError(f"unknown cases {unknown} (available: {', '.join(CASES)})")
+        raise ConfigurationError(f"unknown cases {unknown} (available: {', '.join(CASES)})")
     data: dict = {"samples": samples, "seed": seed, "cpus": os.cpu_count()}
     for part in parts:
         if not quiet:
