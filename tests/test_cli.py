@@ -249,6 +249,7 @@ def test_user_errors_are_one_line_before_any_work(tmp_path, capsys):
         (["bench", "map", "--parts", "tip,warmm"], "unknown cases", "'warmm'", "warm, rows"),
         (["bench", "fk", "--samples", "2", "--baseline", "nosuchmod"], "'nosuchmod'",
          "PYTHONPATH"),
+        (["bench", "accuracy", "--samples", "2", "--baseline", "nosuchmod"], "'nosuchmod'"),
         (["bench"], "BENCHMARK"),
         (["frob"], "'frob'", "info"),
         (["info", "--gamma", "0.5", "0.05", "0.05"], "gamma_1", "0.5"),

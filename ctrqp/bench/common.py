@@ -102,7 +102,10 @@ def _worker(baseline: str | None) -> None:
 
 
 def run_cases(fn, cases, workers: int, quiet: bool, desc: str, baseline: str | None = None):
-    """``fn`` over ``cases`` in order, on ``workers`` processes (each a :func:`_worker`)."""
+    """``fn`` over ``cases`` in order, on ``workers`` processes (each a :func:`_worker`).
+    The baseline is imported here first: a worker whose initializer fails would be replaced
+    forever (a hang, not an error)."""
+    codes(baseline)
     if workers <= 1:
         with warnings.catch_warnings():
             _worker(baseline)

@@ -199,6 +199,7 @@ def bench_map(*, samples: int = 4000, seed: int = 0, workers: int | None = None,
     unknown = sorted(set(parts) - set(CASES))
     if unknown:
         raise ConfigurationError(f"unknown cases {unknown} (available: {', '.join(CASES)})")
+    codes(baseline)  # an unimportable baseline fails before any case runs
     data: dict = {"samples": samples, "seed": seed, "cpus": os.cpu_count()}
     for part in parts:
         if not quiet:
