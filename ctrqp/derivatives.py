@@ -248,8 +248,15 @@ def kinematics(robot, q, wrench=None, *, hessians: Hessians = False,
 
     ``guess`` warm-starts the shape solve (a previous :class:`Shape` or ``y_u0``).
     """
+    _check_hessians(hessians)  # before the solve
     shape = solve_shape(robot, q, wrench, guess=guess)
     return kinematics_at(shape, hessians=hessians, points=points)
+
+
+def _check_hessians(hessians) -> None:
+    if hessians not in (False, True, JACOBIAN_ONLY):
+        raise ConfigurationError(f"hessians must be False, True or {JACOBIAN_ONLY!r}, got "
+                                 f"{hessians!r}")
 
 
 def kinematics_at(shape: Shape, *, hessians: Hessians = False,
@@ -288,9 +295,7 @@ def propagate(shape: Shape, integrate, *, hessians: Hessians = False,
     (Y_tip, b, Y_points, rhs_evaluations)`` (seeds and second-order rows as in
     :func:`ctrqp.mechanics.core.evaluate`, ascending points): :func:`kinematics_at` uses the
     fixed-step core, a reference may use SciPy's adaptive integrators."""
-    if hessians not in (False, True, JACOBIAN_ONLY):
-        raise ConfigurationError(f"hessians must be False, True or {JACOBIAN_ONLY!r}, got "
-                                 f"{hessians!r}")
+    _check_hessians(hessians)
     robot = shape.robot
     nq = robot.dof
     nx = nq + 6 + robot.n + 2

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ctrqp.derivatives import Hessians, Kinematics, kinematics_at, with_stability
+from ctrqp.derivatives import Hessians, Kinematics, kinematics, with_stability
 from ctrqp.description import DEFAULT_MAX_STEP, ENDS_TOLERANCE, RobotDescription, Tube
 from ctrqp.errors import RobotDefinitionError
 from ctrqp.mechanics.shape import Shape
@@ -60,8 +60,7 @@ class Robot(RobotDescription):
         (eqs. Jacob_derive, grad_J_C); with
         ``stability`` also ``kin.stability``, ``kin.stability_index`` and
         ``kin.stability_gradient``."""
-        shape = solve_shape(self, q, wrench, guess=guess)
-        kin = kinematics_at(shape, hessians=hessians, points=points)
+        kin = kinematics(self, q, wrench, hessians=hessians, points=points, guess=guess)
         return with_stability(kin) if stability else kin
 
     def equilibria(self, q: ArrayLike, wrench: ArrayLike | None = None) -> list[Shape]:

@@ -276,6 +276,8 @@ def test_jacobian_only_hessians_equal_the_full_set(case):
     assert kj.rhs_evaluations == kin.rhs_evaluations  # the same grids, fewer directions
     with pytest.raises(ctrqp.ConfigurationError, match="hessians must be"):
         kinematics_at(kin.shape, hessians="C")
+    with pytest.raises(ctrqp.ConfigurationError, match="hessians must be"):  # before the solve
+        kin.shape.robot.kinematics(np.full(6, np.nan), hessians="C")
 
 
 def test_configuration_and_stacks_ask_for_the_hessians_they_need(robot):
