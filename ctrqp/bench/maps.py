@@ -126,25 +126,26 @@ def _dask(count: int, seed: int, workers: int | None) -> dict:
             "ratio": t_dask / t_local, "dashboard": dashboard}
 
 
-def _per_row(pkgs, quantities, rows_of, start: str = "cold") -> list[float]:
+def _per_row(pkgs, quantities, rows_of, start: str = "cold") -> tuple[list[float], int]:
     """Milliseconds per row of each code in ``pkgs`` for a map of ``quantities`` on the rows
     ``rows_of(batch, robot)``, one process: the codes alternate, :data:`REPEATS` rounds,
-    medians (after a small map that compiles or loads the kernels)."""
+    medians (after a small map that compiles or loads the kernels); and the number of rows."""
     batches = [module(pkg, "batch") for pkg in pkgs]
     robots = [pkg.paper_robot() for pkg in pkgs]
     times: list[list[float]] = [[] for _ in pkgs]
     for batch, robot in zip(batches, robots, strict=True):
         batch.evaluate(robot, batch.Samples(robot, 64, 99), quantities=quantities,
                        engine="serial", progress=False, start=start)
+    size = 0
     for _ in range(REPEATS):
         for k, (batch, robot) in enumerate(zip(batches, robots, strict=True)):
             rows = rows_of(batch, robot)
+            size = rows.size
             t0 = time.perf_counter()
             batch.evaluate(robot, rows, quantities=quantities, engine="serial",
                            progress=False, start=start)
             times[k].append(time.perf_counter() - t0)
-    sizes = [rows_of(batch, robot).size for batch, robot in zip(batches, robots, strict=True)]
-    return [1e3 * statistics.median(t) / n for t, n in zip(times, sizes, strict=True)]
+    return [1e3 * statistics.median(t) / size for t in times], size
 
 
 def _rows(count: int, hessian_count: int, seed: int, baseline: str | None) -> dict:
@@ -152,7 +153,8 @@ def _rows(count: int, hessian_count: int, seed: int, baseline: str | None) -> di
     out: dict = {"codes": [pkg.__name__ for pkg in pkgs]}
     for name, quantities in QUANTITIES.items():
         n = hessian_count if name == "hessian" else count
-        ms = _per_row(pkgs, quantities, lambda batch, robot, n=n: batch.Samples(robot, n, seed))
+        ms, _ = _per_row(pkgs, quantities,
+                         lambda batch, robot, n=n: batch.Samples(robot, n, seed))
         out[name] = {"rows": n, "ms_per_row": dict(zip(out["codes"], ms, strict=True)),
                      "speedup": ms[-1] / ms[0]}
     return out
@@ -172,8 +174,8 @@ def _warm_rows(baseline: str | None) -> dict:
     def grid(batch, robot):
         return batch.Grid(robot, tuple(np.linspace(*axis) for axis in WARM_GRID))
 
-    ms = _per_row(pkgs, ("tip", "stability"), grid, start="warm")
-    return {"codes": names, "rows": int(np.prod([a[2] for a in WARM_GRID])),
+    ms, size = _per_row(pkgs, ("tip", "stability"), grid, start="warm")
+    return {"codes": names, "rows": size,
             "ms_per_row": dict(zip(names, ms, strict=True)), "speedup": ms[-1] / ms[0]}
 
 
