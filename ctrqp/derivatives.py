@@ -272,17 +272,17 @@ def kinematics_at(shape: Shape, *, hessians: Hessians = False,
 
     def integrate(S1, R, pts):
         kept = shape.first_pass
-        if kept is not None and R == 0 and pts.size == 0:  # the solve's own first pass
+        reuse = kept is not None and R == 0 and pts.size == 0  # the solve's own first pass
+        record = not reuse and R == 0 and shape.untested  # the fields of the Jacobi test
+        if reuse:
             Y, b, Yp, evals = kept[0], kept[1], np.zeros((0, *kept[0].shape)), kept[2]
-            path = nodes = None
         else:
             Y, b, Yp, path, evals, nodes = core.evaluate_nodes(
-                tp, shape.q, shape.wrench, shape.y_u0, S1, R, pts, max_step,
-                R == 0 and shape.untested)
+                tp, shape.q, shape.wrench, shape.y_u0, S1, R, pts, max_step, record)
         if R == 0:  # for the next warm start: the exact B_u and the tangent predictor
             Bu = np.ascontiguousarray(b[:, fields:])
             shape.with_boundary_derivatives(Bu, np.ascontiguousarray(b[:, 1:fields]))
-            if nodes is not None and nodes.shape[0] > 0:  # the fields of the Jacobi test
+            if record:
                 shape.with_fields(np.ascontiguousarray(path[:, 0]), nodes, fields, Bu)
         return Y, b, Yp, evals
 
